@@ -1,0 +1,158 @@
+//! Command line: `flicker run | check | theory`.
+
+use crate::ensemble;
+use crate::error::{Error, Result};
+use crate::io::h5::{self, Meta};
+use crate::plan::Plan;
+use crate::report;
+use crate::scene;
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::path::{Path, PathBuf};
+
+#[derive(Parser, Debug)]
+#[command(name = "flicker", version, about = "Fourier-space Langevin simulation of membrane fluctuations")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// Scene file (TOML).
+    pub scene: PathBuf,
+    /// Override a scene key before validation, e.g. --set membrane.kappa=12.5 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Run the scene's ensemble and write results/<scene>.h5.
+    Run {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output file (default results/<scene name>.h5).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No progress bar and no summary table.
+        #[arg(long)]
+        quiet: bool,
+        /// Overwrite an existing output file.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Validate the scene and print the plan.
+    Check {
+        #[command(flatten)]
+        scene: SceneArgs,
+    },
+    /// Write the theory curves only.
+    Theory {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Output file (default results/<scene name>-theory.h5).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+/// Run the parsed command; errors carry their exit code.
+pub fn execute(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Run { scene, out, quiet, force } => with_pool(scene.threads, || run(&scene, out, quiet, force)),
+        Command::Check { scene } => with_pool(scene.threads, || {
+            let plan = load_plan(&scene)?;
+            print!("{}", plan.describe(rayon::current_num_threads()));
+            Ok(())
+        }),
+        Command::Theory { scene, out, force } => with_pool(scene.threads, || theory(&scene, out, force)),
+    }
+}
+
+fn with_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
+    if threads == Some(0) {
+        return Err(Error::input("--threads 0: must be at least 1"));
+    }
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(t) = threads {
+        b = b.num_threads(t);
+    }
+    let pool = b.build().map_err(|e| Error::runtime(format!("cannot start threads: {e}")))?;
+    pool.install(f)
+}
+
+pub fn load_plan(a: &SceneArgs) -> Result<Plan> {
+    Plan::new(scene::load(&a.scene, &a.set)?)
+}
+
+fn default_out(plan: &Plan, suffix: &str) -> PathBuf {
+    Path::new("results").join(format!("{}{suffix}.h5", plan.scene.name))
+}
+
+/// Root attributes shared by every file.
+pub fn meta(plan: &Plan, replicas: std::ops::Range<u64>) -> Meta {
+    let s = &plan.scene;
+    Meta {
+        strings: vec![
+            ("flicker_version".into(), crate::VERSION.into()),
+            ("scene".into(), s.resolved.clone()),
+            ("scene_name".into(), s.name.clone()),
+            ("created".into(), crate::io::now_iso8601()),
+            ("model".into(), plan.model.name().into()),
+            ("kinetics".into(), s.dynamics.kinetics.name().into()),
+            ("integrator".into(), plan.integrator.name().into()),
+            ("stepping".into(), plan.stepping.describe().into()),
+            ("overrides".into(), s.overrides.join("\n")),
+        ],
+        numbers: vec![("dt".into(), s.dynamics.dt), ("box_length".into(), s.box_.length)],
+        integers: vec![
+            ("seed".into(), s.run.seed),
+            ("replicas".into(), replicas.end - replicas.start),
+            ("replica_start".into(), replicas.start),
+            ("replica_end".into(), replicas.end),
+            ("n".into(), s.box_.n as u64),
+        ],
+    }
+}
+
+fn run(a: &SceneArgs, out: Option<PathBuf>, quiet: bool, force: bool) -> Result<()> {
+    let plan = load_plan(a)?;
+    let path = out.unwrap_or_else(|| default_out(&plan, ""));
+    if path.exists() && !force {
+        return Err(Error::input(format!("{}: output exists; pass --force to overwrite or --out to choose another file", path.display())));
+    }
+    let reps = 0..plan.scene.run.replicas;
+    let total = plan.scene.run.steps * plan.scene.run.replicas;
+    let pb = if quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr()) };
+    pb.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} replica-steps ({eta} left)")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let outcome = ensemble::run(&plan, reps.clone(), &pb)?;
+    pb.finish_and_clear();
+    let mut m = meta(&plan, reps);
+    m.numbers.push(("wall_seconds".into(), outcome.wall_seconds));
+    h5::write(&path, &m, &outcome.sections, force)?;
+    if quiet {
+        println!("{}", path.display());
+    } else {
+        print!("{}", report::summary(&plan, &outcome, &path.display().to_string()));
+    }
+    Ok(())
+}
+
+fn theory(a: &SceneArgs, out: Option<PathBuf>, force: bool) -> Result<()> {
+    let plan = load_plan(a)?;
+    let path = out.unwrap_or_else(|| default_out(&plan, "-theory"));
+    let sections: Vec<_> = plan.observers.iter().map(|o| o.theory()).collect();
+    let reps = 0..plan.scene.run.replicas;
+    h5::write(&path, &meta(&plan, reps), &sections, force)?;
+    print!("{}", report::theory_table(&plan, &sections, &path.display().to_string()));
+    Ok(())
+}

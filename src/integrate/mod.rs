@@ -1,0 +1,179 @@
+//! Integrators for the per-q linear blocks (PHYSICS.md §7), chosen by name.
+//!
+//! All integrators see the same thing: per mode and per block, the energy matrix
+//! E and the mobility Lambda ([`BlockOps`]). The exact one turns them into the
+//! affine map of an Ornstein–Uhlenbeck step of any length; the explicit ones take
+//! literal Euler–Maruyama or Heun stages of length dt.
+
+pub mod exact;
+pub mod explicit;
+
+use crate::grid::ModeSet;
+use crate::kinetics::Kinetics;
+use crate::linalg::Mat;
+use crate::model::Model;
+use crate::noise::Noise;
+use num_complex::Complex64;
+
+/// The evolved state: one packed mode vector per model component.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Fields {
+    pub c: Vec<Vec<Complex64>>,
+}
+
+impl Fields {
+    pub fn zeros(components: usize, modes: usize) -> Self {
+        Fields { c: vec![vec![Complex64::new(0.0, 0.0); modes]; components] }
+    }
+
+    pub fn all_finite(&self) -> bool {
+        self.c.iter().all(|f| f.iter().all(|z| z.re.is_finite() && z.im.is_finite()))
+    }
+}
+
+/// How far to advance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Gap {
+    /// This many steps of dt.
+    Steps(u64),
+    /// Infinitely far: an independent draw of the equilibrium distribution.
+    Independent,
+}
+
+/// Per-mode matrices of a block, stored flat (`dim*dim` numbers per mode) so a
+/// 1x1 block costs one number per mode.
+#[derive(Clone, Debug)]
+pub struct PerMode {
+    pub dim: usize,
+    pub data: Vec<f64>,
+}
+
+impl PerMode {
+    pub fn new(dim: usize, modes: usize) -> Self {
+        PerMode { dim, data: vec![0.0; dim * dim * modes] }
+    }
+    pub fn get(&self, m: usize) -> Mat {
+        let d = self.dim;
+        let mut r = Mat::zeros(d);
+        let s = &self.data[m * d * d..(m + 1) * d * d];
+        for i in 0..d {
+            r.a[i][..d].copy_from_slice(&s[i * d..(i + 1) * d]);
+        }
+        r
+    }
+    pub fn set(&mut self, m: usize, x: &Mat) {
+        let d = self.dim;
+        let s = &mut self.data[m * d * d..(m + 1) * d * d];
+        for i in 0..d {
+            s[i * d..(i + 1) * d].copy_from_slice(&x.a[i][..d]);
+        }
+    }
+}
+
+/// E and Lambda of one block at every packed mode, with the block's eigen-rates.
+#[derive(Clone, Debug)]
+pub struct BlockOps {
+    pub comps: Vec<usize>,
+    pub energy: PerMode,
+    pub mobility: PerMode,
+    /// Relaxation rates (eigenvalues of Lambda E), ascending, `dim` per mode.
+    pub rates: Vec<f64>,
+}
+
+/// Build [`BlockOps`] for every block of a model on a mode set. Errors name the
+/// first mode whose operator is not positive definite.
+pub fn block_ops(model: &dyn Model, kin: &Kinetics, ms: &ModeSet) -> Result<Vec<BlockOps>, String> {
+    let mut out = Vec::new();
+    for (b, blk) in model.blocks().iter().enumerate() {
+        let dim = blk.components.len();
+        let mut energy = PerMode::new(dim, ms.len());
+        let mut mobility = PerMode::new(dim, ms.len());
+        let mut rates = vec![0.0; dim * ms.len()];
+        for m in 0..ms.len() {
+            let e = model.energy(b, ms.qx[m], ms.qy[m]);
+            let l = model.mobility(b, ms.qx[m], ms.qy[m], kin);
+            let k = similar_symmetric(&e, &l).ok_or_else(|| {
+                format!("mode k = {:?} (|q| = {:.4e}): the energy or mobility matrix is not positive definite", ms.k[m], ms.q[m])
+            })?;
+            let (w, _) = k.1.sym_eigen();
+            if !(w[0] > 0.0) || !w[dim - 1].is_finite() {
+                return Err(format!("mode k = {:?} (|q| = {:.4e}): relaxation rate {:.4e} is not positive and finite", ms.k[m], ms.q[m], w[0]));
+            }
+            rates[m * dim..(m + 1) * dim].copy_from_slice(&w[..dim]);
+            energy.set(m, &e);
+            mobility.set(m, &l);
+        }
+        out.push(BlockOps { comps: blk.components.clone(), energy, mobility, rates });
+    }
+    Ok(out)
+}
+
+/// Lambda = C C^T, K = C^T E C: Lambda E = C K C^{-1} has the eigenvalues of the
+/// symmetric K. Returns (C, K).
+pub fn similar_symmetric(e: &Mat, lam: &Mat) -> Option<(Mat, Mat)> {
+    let c = lam.cholesky()?;
+    let k = c.transpose().mul(e).mul(&c);
+    // Symmetrise against rounding.
+    let k = k.add(&k.transpose()).scale(0.5);
+    Some((c, k))
+}
+
+/// Advances the fields of all blocks.
+pub trait Integrator: Send + Sync {
+    fn name(&self) -> &'static str;
+    /// Advance by `gap`. An explicit scheme takes `Gap::Steps(k)` as k steps of dt.
+    fn advance(&self, x: &mut Fields, gap: Gap, noise: &mut Noise);
+    /// Magnitude of the per-step amplification of a mode with relaxation rate `rate`
+    /// (e^{-rate dt} for the exact scheme): sets how fast samples decorrelate.
+    fn step_factor(&self, rate: f64) -> f64;
+    /// Whether `advance` may jump across a gap in one update.
+    fn jumps(&self) -> bool;
+}
+
+/// Apply x <- D x + B z for every mode of one block (the affine map shared by the
+/// exact integrator and by equilibrium draws). For complex modes the real and
+/// imaginary parts get independent normals and B already carries the 1/sqrt(2).
+pub fn apply_affine(x: &mut Fields, comps: &[usize], n_complex: usize, d: &PerMode, b: &PerMode, noise: &mut Noise) {
+    let dim = d.dim;
+    if dim == 1 {
+        let f = &mut x.c[comps[0]];
+        let (fc, fr) = f.split_at_mut(n_complex);
+        let (dc, dr) = d.data.split_at(n_complex);
+        let (bc, br) = b.data.split_at(n_complex);
+        for ((z, &dd), &bb) in fc.iter_mut().zip(dc).zip(bc) {
+            let n1 = noise.normal();
+            let n2 = noise.normal();
+            z.re = z.re * dd + bb * n1;
+            z.im = z.im * dd + bb * n2;
+        }
+        for ((z, &dd), &bb) in fr.iter_mut().zip(dr).zip(br) {
+            z.re = z.re * dd + bb * noise.normal();
+            z.im = 0.0;
+        }
+        return;
+    }
+    let modes = x.c[comps[0]].len();
+    let mut old = [Complex64::new(0.0, 0.0); crate::linalg::MAX_DIM];
+    let mut zn = [Complex64::new(0.0, 0.0); crate::linalg::MAX_DIM];
+    for m in 0..modes {
+        let real = m >= n_complex;
+        for (i, &c) in comps.iter().enumerate() {
+            old[i] = x.c[c][m];
+            let re = noise.normal();
+            let im = if real { 0.0 } else { noise.normal() };
+            zn[i] = Complex64::new(re, im);
+        }
+        let dm = &d.data[m * dim * dim..(m + 1) * dim * dim];
+        let bm = &b.data[m * dim * dim..(m + 1) * dim * dim];
+        for (i, &c) in comps.iter().enumerate() {
+            let mut s = Complex64::new(0.0, 0.0);
+            for j in 0..dim {
+                s += old[j] * dm[i * dim + j] + zn[j] * bm[i * dim + j];
+            }
+            if real {
+                s.im = 0.0;
+            }
+            x.c[c][m] = s;
+        }
+    }
+}

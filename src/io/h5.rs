@@ -1,0 +1,88 @@
+//! The only file that knows the HDF5 crate (pure-Rust `rust-hdf5`: no system
+//! libhdf5 or cmake needed).
+
+use super::{commit, prepare_output, temp_path};
+use crate::error::{Error, Result};
+use crate::observe::{Data, Section};
+use rust_hdf5::H5File;
+use std::path::Path;
+
+/// Root attributes of every output file.
+pub struct Meta {
+    pub strings: Vec<(String, String)>,
+    pub numbers: Vec<(String, f64)>,
+    pub integers: Vec<(String, u64)>,
+}
+
+fn h5err(path: &Path) -> impl Fn(rust_hdf5::error::Hdf5Error) -> Error + '_ {
+    move |e| Error::runtime(format!("{}: HDF5 write failed: {e}", path.display()))
+}
+
+/// Write `sections` (one group each) and the root attributes atomically to `path`.
+pub fn write(path: &Path, meta: &Meta, sections: &[Section], force: bool) -> Result<()> {
+    prepare_output(path, force)?;
+    let tmp = temp_path(path);
+    let result = write_file(&tmp, meta, sections);
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result?;
+    commit(&tmp, path)
+}
+
+fn write_file(tmp: &Path, meta: &Meta, sections: &[Section]) -> Result<()> {
+    let e = h5err(tmp);
+    let f = H5File::create(tmp).map_err(&e)?;
+    for (k, v) in &meta.strings {
+        f.set_attr_string(k, v).map_err(&e)?;
+    }
+    for (k, v) in &meta.numbers {
+        f.set_attr_numeric(k, v).map_err(&e)?;
+    }
+    for (k, v) in &meta.integers {
+        f.set_attr_numeric(k, v).map_err(&e)?;
+    }
+    for s in sections {
+        let g = f.create_group(&s.group).map_err(&e)?;
+        for (name, data) in &s.datasets {
+            match data {
+                Data::F64(v) => {
+                    let ds = g.new_dataset::<f64>().shape([v.len()]).create(name).map_err(&e)?;
+                    ds.write_raw(v).map_err(&e)?;
+                }
+                Data::F64x2(v, r, c) => {
+                    let ds = g.new_dataset::<f64>().shape([*r, *c]).create(name).map_err(&e)?;
+                    ds.write_raw(v).map_err(&e)?;
+                }
+                Data::U64(v) => {
+                    let ds = g.new_dataset::<u64>().shape([v.len()]).create(name).map_err(&e)?;
+                    ds.write_raw(v).map_err(&e)?;
+                }
+            }
+        }
+        for (k, v) in &s.attrs {
+            g.set_attr_numeric(k, v).map_err(&e)?;
+        }
+        for (k, v) in &s.string_attrs {
+            g.set_attr_string(k, v).map_err(&e)?;
+        }
+    }
+    f.close().map_err(&e)?;
+    Ok(())
+}
+
+/// Read a float dataset and its shape (for tests and tools).
+pub fn read_f64(path: &Path, name: &str) -> Result<(Vec<f64>, Vec<usize>)> {
+    let e = |x: rust_hdf5::error::Hdf5Error| Error::runtime(format!("{}: cannot read {name}: {x}", path.display()));
+    let f = H5File::open(path).map_err(e)?;
+    let ds = f.dataset(name).map_err(e)?;
+    let shape = ds.shape();
+    Ok((ds.read_raw::<f64>().map_err(e)?, shape))
+}
+
+/// Read a root string attribute.
+pub fn read_root_string(path: &Path, name: &str) -> Result<String> {
+    let e = |x: rust_hdf5::error::Hdf5Error| Error::runtime(format!("{}: cannot read attribute {name}: {x}", path.display()));
+    let f = H5File::open(path).map_err(e)?;
+    f.attr_string(name).map_err(e)
+}

@@ -1,0 +1,22 @@
+//! flicker: Fourier-space Langevin simulation of membrane fluctuations.
+//!
+//! The path of a run: scene file -> [`scene::Scene`] -> [`plan::Plan`] (fields,
+//! integrator, observers) -> [`ensemble::run`] over replicas -> reduced
+//! [`observe::Section`]s -> HDF5 ([`io::h5`]) and the summary ([`report`]).
+
+pub mod cli;
+pub mod ensemble;
+pub mod error;
+pub mod grid;
+pub mod integrate;
+pub mod io;
+pub mod kinetics;
+pub mod linalg;
+pub mod model;
+pub mod noise;
+pub mod observe;
+pub mod plan;
+pub mod report;
+pub mod scene;
+
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,69 @@
+//! Helfrich elastic-surface planar membrane (PHYSICS.md §2): one height field,
+//! E(q) = sigma q^2 + kappa q^4, a 1x1 block at every q.
+
+use super::{Block, Model};
+use crate::kinetics::{Direction, Kinetics};
+use crate::linalg::Mat;
+use crate::scene::Scene;
+
+#[derive(Clone, Debug)]
+pub struct ElasticSurface {
+    pub kappa: f64,
+    pub tension: f64,
+    pub kt: f64,
+}
+
+impl ElasticSurface {
+    pub fn from_scene(s: &Scene) -> Self {
+        ElasticSurface { kappa: s.membrane.kappa, tension: s.membrane.tension, kt: s.membrane.kt }
+    }
+    fn e(&self, q: f64) -> f64 {
+        let q2 = q * q;
+        self.tension * q2 + self.kappa * q2 * q2
+    }
+}
+
+impl Model for ElasticSurface {
+    fn name(&self) -> &'static str {
+        "elastic-surface"
+    }
+    fn components(&self) -> &[&'static str] {
+        &["h"]
+    }
+    fn blocks(&self) -> Vec<Block> {
+        vec![Block { components: vec![0] }]
+    }
+    fn kt(&self) -> f64 {
+        self.kt
+    }
+    fn energy(&self, _b: usize, qx: f64, qy: f64) -> Mat {
+        Mat::scalar(self.e(qx.hypot(qy)))
+    }
+    fn mobility(&self, _b: usize, qx: f64, qy: f64, kin: &Kinetics) -> Mat {
+        Mat::scalar(kin.mobility(Direction::Normal, qx.hypot(qy)))
+    }
+    fn spectrum_theory(&self, _c: usize, q: f64) -> f64 {
+        self.kt / (self.tension * q * q + self.kappa * q.powi(4))
+    }
+    fn rates_theory(&self, _b: usize, q: f64, kin: &Kinetics) -> Vec<f64> {
+        let lam = match *kin {
+            Kinetics::Rouse { friction } => 1.0 / friction,
+            Kinetics::Zimm { viscosity } => 1.0 / (4.0 * viscosity * q),
+            Kinetics::Crossover { friction, viscosity } => 1.0 / friction + 1.0 / (4.0 * viscosity * q),
+        };
+        vec![lam * (self.kappa * q.powi(4) + self.tension * q * q)]
+    }
+    fn correlation_theory(&self, c: usize, q: f64, t: f64, kin: &Kinetics) -> f64 {
+        self.spectrum_theory(c, q) * (-self.rates_theory(0, q, kin)[0] * t).exp()
+    }
+    fn describe(&self) -> Vec<String> {
+        let mut v = vec![format!(
+            "elastic surface (Helfrich): E(q) = sigma q^2 + kappa q^4, kappa = {:.4e}, sigma = {:.4e}, kT = {:.4e}",
+            self.kappa, self.tension, self.kt
+        )];
+        if self.tension > 0.0 {
+            v.push(format!("tension crossover q_sigma = sqrt(sigma/kappa) = {:.4e}", (self.tension / self.kappa).sqrt()));
+        }
+        v
+    }
+}

@@ -1,0 +1,48 @@
+//! Membrane models. A model is one file that states its fields (components in
+//! the Fourier basis), its quadratic operator as small per-q blocks, its kinetic
+//! coefficients (through [`Kinetics`]) and its closed-form theory. Everything
+//! else — integrators, observers, output — is shared.
+
+pub mod elastic_surface;
+
+use crate::kinetics::Kinetics;
+use crate::linalg::Mat;
+use crate::scene::{ModelKind, Scene};
+
+/// A group of components that couple at each q (a block of the linear operator).
+#[derive(Clone, Debug)]
+pub struct Block {
+    /// Indices into [`Model::components`].
+    pub components: Vec<usize>,
+}
+
+pub trait Model: Send + Sync {
+    fn name(&self) -> &'static str;
+    /// Names of the evolved components in the Fourier basis (e.g. "h").
+    fn components(&self) -> &[&'static str];
+    /// The coupled groups of components. Every component is in exactly one block.
+    fn blocks(&self) -> Vec<Block>;
+    /// Thermal energy kT.
+    fn kt(&self) -> f64;
+    /// Energy matrix of block `b` at wave vector (qx, qy):
+    /// H = (1/2A) sum_q x_q^dagger E(q) x_q. Must be symmetric positive definite for q != 0.
+    fn energy(&self, b: usize, qx: f64, qy: f64) -> Mat;
+    /// Mobility matrix Lambda of block `b` at (qx, qy): dx/dt = -Lambda E x + noise.
+    fn mobility(&self, b: usize, qx: f64, qy: f64, kin: &Kinetics) -> Mat;
+    /// Closed-form static spectrum <|x_c(q)|^2>/A of component `c`, written from
+    /// the model's theory (not from [`Model::energy`]), so a test can compare the two.
+    fn spectrum_theory(&self, c: usize, q: f64) -> f64;
+    /// Closed-form relaxation rates of block `b` at wave number q, ascending.
+    fn rates_theory(&self, b: usize, q: f64, kin: &Kinetics) -> Vec<f64>;
+    /// Closed-form time correlation <x_c(q,t) x_c^*(q,0)>/A of component `c`.
+    fn correlation_theory(&self, c: usize, q: f64, t: f64, kin: &Kinetics) -> f64;
+    /// One line per fact `flicker check` should print about the model.
+    fn describe(&self) -> Vec<String>;
+}
+
+/// The model a scene asks for.
+pub fn from_scene(s: &Scene) -> Box<dyn Model> {
+    match s.membrane.model {
+        ModelKind::ElasticSurface => Box::new(elastic_surface::ElasticSurface::from_scene(s)),
+    }
+}

@@ -1,0 +1,126 @@
+//! Observers: what a run measures. Each observer has a plan-level spec (bins,
+//! theory, cadence, block length) that starts one accumulator per replica; the
+//! accumulators' [`BlockedSeries`] are merged in replica order and reduced to a
+//! [`Section`]: datasets for HDF5 plus the summary table.
+
+pub mod blocks;
+pub mod correlation;
+pub mod spectrum;
+
+use crate::integrate::Fields;
+pub use blocks::BlockedSeries;
+
+/// A dataset's values.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Data {
+    F64(Vec<f64>),
+    /// Row-major [rows, cols].
+    F64x2(Vec<f64>, usize, usize),
+    U64(Vec<u64>),
+}
+
+/// One observer's results: an HDF5 group, its attributes, and the summary text.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Section {
+    pub group: String,
+    pub datasets: Vec<(String, Data)>,
+    pub attrs: Vec<(String, f64)>,
+    pub string_attrs: Vec<(String, String)>,
+    pub report: String,
+    /// Named sets of z-scores (measured - theory)/error, for the summary and tests.
+    pub z: Vec<(String, Vec<f64>)>,
+}
+
+impl Section {
+    pub fn new(group: &str) -> Self {
+        Section { group: group.into(), datasets: vec![], attrs: vec![], string_attrs: vec![], report: String::new(), z: vec![] }
+    }
+    pub fn f64(&self, name: &str) -> Option<&[f64]> {
+        self.datasets.iter().find(|(n, _)| n == name).and_then(|(_, d)| match d {
+            Data::F64(v) | Data::F64x2(v, _, _) => Some(v.as_slice()),
+            _ => None,
+        })
+    }
+}
+
+/// Per-replica accumulator.
+pub trait Accumulator: Send {
+    fn observe(&mut self, x: &Fields);
+    fn finish(self: Box<Self>) -> BlockedSeries;
+}
+
+pub trait ObserverSpec: Send + Sync {
+    fn name(&self) -> &'static str;
+    /// Observation interval in steps.
+    fn every(&self) -> u64;
+    /// Whether samples must follow the dynamics (time correlations) rather than
+    /// being independent equilibrium draws.
+    fn needs_dynamics(&self) -> bool;
+    fn start(&self) -> Box<dyn Accumulator + '_>;
+    /// An empty series of the right shape, to merge replicas into.
+    fn empty(&self) -> BlockedSeries;
+    fn reduce(&self, series: &BlockedSeries) -> Section;
+    /// Theory curves alone (`flicker theory`).
+    fn theory(&self) -> Section;
+    /// Bytes one accumulator holds.
+    fn memory_bytes(&self) -> usize;
+    fn describe(&self) -> String;
+}
+
+/// Summary statistics of a set of z-scores: (count, chi^2, rms).
+pub fn z_stats(z: &[f64]) -> (usize, f64, f64) {
+    let good: Vec<f64> = z.iter().copied().filter(|x| x.is_finite()).collect();
+    let chi2: f64 = good.iter().map(|x| x * x).sum();
+    let n = good.len();
+    (n, chi2, if n > 0 { (chi2 / n as f64).sqrt() } else { f64::NAN })
+}
+
+/// Rows to print of a long table: all if few, else evenly spaced ones.
+pub fn rows_to_show(n: usize, most: usize) -> Vec<usize> {
+    if n <= most {
+        return (0..n).collect();
+    }
+    let mut v: Vec<usize> = (0..most).map(|i| i * (n - 1) / (most - 1)).collect();
+    v.dedup();
+    v
+}
+
+/// Block length (in observations) so that a block spans many correlation times
+/// of the slowest observed quantity. `factor` is that quantity's per-observation
+/// correlation (|x|^2 of a mode decorrelates as the square of its amplitude factor).
+pub fn block_len_for(factor: f64, n_obs: u64, per_replica_cap: u64) -> u64 {
+    let tau = if factor <= 0.0 {
+        0.0
+    } else if factor >= 1.0 {
+        f64::INFINITY
+    } else {
+        -1.0 / factor.ln()
+    };
+    let want = (20.0 * tau).ceil().max(1.0);
+    let cap_len = n_obs.div_ceil(per_replica_cap.max(1)).max(1);
+    let len = if want.is_finite() { (want as u64).max(cap_len) } else { n_obs.max(1) };
+    len.min(n_obs.max(1))
+}
+
+/// Fit ln c(l) = a - rate * l * dt_lag over l = 0..=window by least squares,
+/// stopping at the first non-positive value. NaN if fewer than two points remain.
+pub fn fit_rate(c: &[f64], dt_lag: f64, window: usize) -> f64 {
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    for (l, &v) in c.iter().enumerate().take(window + 1) {
+        if !(v > 0.0) {
+            break;
+        }
+        xs.push(l as f64 * dt_lag);
+        ys.push(v.ln());
+    }
+    let n = xs.len() as f64;
+    if xs.len() < 2 {
+        return f64::NAN;
+    }
+    let mx = xs.iter().sum::<f64>() / n;
+    let my = ys.iter().sum::<f64>() / n;
+    let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+    let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+    -sxy / sxx
+}

@@ -1,0 +1,360 @@
+//! Plan: what a validated scene requires — fields, integrator and how it steps,
+//! observers with their theory — and why. `flicker check` prints it.
+
+use crate::error::{Error, Result};
+use crate::grid::{Binning, ModeSet};
+use crate::integrate::exact::{AffineMaps, Exact};
+use crate::integrate::explicit::{Explicit, Scheme};
+use crate::integrate::{block_ops, BlockOps, Gap, Integrator};
+use crate::kinetics::Kinetics;
+use crate::model::{self, Model};
+use crate::observe::correlation::CorrelationSpec;
+use crate::observe::spectrum::SpectrumSpec;
+use crate::observe::ObserverSpec;
+use crate::scene::{Bins, Initial, IntegratorKind, Scene};
+use std::collections::BTreeSet;
+
+/// How the integrator moves between observations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stepping {
+    /// Static observables only, exact integrator: every observation is an
+    /// independent draw of the equilibrium distribution.
+    Independent,
+    /// Exact integrator: one exact update from one observation time to the next.
+    Jump,
+    /// Explicit scheme: every dt.
+    EveryDt,
+}
+
+impl Stepping {
+    pub fn describe(self) -> &'static str {
+        match self {
+            Stepping::Independent => "independent equilibrium draws (only static observables; the exact update of infinite length)",
+            Stepping::Jump => "exact jumps from one observation time to the next (exact for any interval)",
+            Stepping::EveryDt => "every dt (an explicit scheme's bias is what it is run for)",
+        }
+    }
+}
+
+pub struct Plan {
+    pub scene: Scene,
+    pub model: Box<dyn Model>,
+    pub kinetics: Kinetics,
+    pub modes: ModeSet,
+    pub ops: Vec<BlockOps>,
+    pub integrator: Box<dyn Integrator>,
+    /// Exact draw of the equilibrium distribution (the start state).
+    pub equilibrium: AffineMaps,
+    pub stepping: Stepping,
+    pub observers: Vec<Box<dyn ObserverSpec>>,
+    /// Slowest and fastest relaxation rates with their packed mode.
+    pub slowest: (f64, usize),
+    pub stiffest: (f64, usize),
+    pub notes: Vec<String>,
+}
+
+/// Observation times: the union of the observers' multiples of `every` in 1..=steps.
+#[derive(Clone, Debug)]
+pub struct Schedule {
+    everys: Vec<u64>,
+    steps: u64,
+    cur: u64,
+}
+
+impl Schedule {
+    pub fn new(everys: Vec<u64>, steps: u64) -> Self {
+        Schedule { everys, steps, cur: 0 }
+    }
+}
+
+impl Iterator for Schedule {
+    /// (step, which observers observe there as a bit mask)
+    type Item = (u64, u64);
+    fn next(&mut self) -> Option<(u64, u64)> {
+        let next = self.everys.iter().map(|&e| (self.cur / e + 1) * e).min()?;
+        if next > self.steps {
+            return None;
+        }
+        self.cur = next;
+        let mask = self.everys.iter().enumerate().filter(|(_, e)| next % **e == 0).fold(0u64, |m, (i, _)| m | (1 << i));
+        Some((next, mask))
+    }
+}
+
+fn bins_doc(b: Bins, ms: &ModeSet) -> String {
+    match b {
+        Bins::Distinct => "one bin per distinct |q| of the grid".into(),
+        Bins::Shells(k) => format!("{k} equal-width shells in |q| on (0, {:.4e}], empty shells dropped", ms.q_corner()),
+    }
+}
+
+impl Plan {
+    pub fn new(scene: Scene) -> Result<Plan> {
+        let model = model::from_scene(&scene);
+        let kinetics = Kinetics::from_scene(&scene.dynamics);
+        let ms = ModeSet::new(scene.box_.n, scene.box_.length);
+        let mem = memory_estimate(&scene, model.components().len(), rayon::current_num_threads());
+        let avail = available_memory();
+        if mem as f64 > 0.8 * avail as f64 {
+            return Err(Error::input(format!(
+                "{}: box.n = {} needs about {:.1} GiB (fields, coefficients, correlation history), more than 80% of this machine's {:.1} GiB: lower box.n or observe.correlation.max_lag",
+                scene.file,
+                scene.box_.n,
+                mem as f64 / 2f64.powi(30),
+                avail as f64 / 2f64.powi(30)
+            )));
+        }
+        let ops = block_ops(model.as_ref(), &kinetics, &ms).map_err(|e| Error::input(format!("{}: {e}", scene.file)))?;
+        let kt = model.kt();
+        let dt = scene.dynamics.dt;
+        let (mut slowest, mut stiffest) = ((f64::INFINITY, 0), (0.0, 0));
+        for op in &ops {
+            let dim = op.energy.dim;
+            for m in 0..ms.len() {
+                let r = &op.rates[m * dim..(m + 1) * dim];
+                if r[0] < slowest.0 {
+                    slowest = (r[0], m);
+                }
+                if r[dim - 1] > stiffest.0 {
+                    stiffest = (r[dim - 1], m);
+                }
+            }
+        }
+        let mut notes = Vec::new();
+        let dynamic = scene.observe.correlation.is_some();
+        let kind = scene.dynamics.integrator;
+        let stepping = match kind {
+            IntegratorKind::Exact if dynamic => Stepping::Jump,
+            IntegratorKind::Exact => Stepping::Independent,
+            _ => Stepping::EveryDt,
+        };
+        if kind.is_explicit() {
+            let x = stiffest.0 * dt;
+            let dt_max = 2.0 / stiffest.0;
+            if x >= 2.0 && !scene.dynamics.allow_unstable {
+                return Err(Error::input(format!(
+                    "{}: dynamics.dt = {dt:e} is beyond the stability limit of {}: the stiffest mode k = {:?} (|q| = {:.4e}) has rate*dt = {x:.4e} >= 2; the largest stable dt is {dt_max:.6e} (or use integrator = \"exact\", or set dynamics.allow_unstable = true to see it blow up)",
+                    scene.file,
+                    kind.name(),
+                    ms.k[stiffest.1],
+                    ms.q[stiffest.1]
+                )));
+            }
+            if x >= 2.0 {
+                notes.push(format!("dynamics.allow_unstable = true: rate*dt = {x:.3e} >= 2, this run will blow up"));
+            }
+        }
+        let mut gaps = BTreeSet::new();
+        let everys = observer_everys(&scene);
+        if stepping == Stepping::Jump {
+            let mut prev = 0;
+            // The gap pattern repeats with the least common multiple of the cadences.
+            let horizon = everys.iter().fold(1u64, |l, &e| lcm_capped(l, e, 1 << 20)).saturating_mul(2).min(scene.run.steps);
+            for (t, _) in Schedule::new(everys.clone(), horizon) {
+                gaps.insert(Gap::Steps(t - prev));
+                prev = t;
+            }
+            if scene.run.equilibration > 0 {
+                gaps.insert(Gap::Steps(scene.run.equilibration));
+            }
+        }
+        let gaps: Vec<Gap> = gaps.into_iter().collect();
+        let integrator: Box<dyn Integrator> = match kind {
+            IntegratorKind::Exact => Box::new(Exact::new(ops.clone(), ms.clone(), kt, dt, &gaps)),
+            IntegratorKind::EulerMaruyama => Box::new(Explicit::new(Scheme::EulerMaruyama, &ops, &ms, kt, dt)),
+            IntegratorKind::Heun => Box::new(Explicit::new(Scheme::Heun, &ops, &ms, kt, dt)),
+        };
+        let equilibrium = AffineMaps::exact(&ops, &ms, kt, f64::INFINITY);
+        if scene.run.initial == Initial::Flat && stepping == Stepping::Independent {
+            notes.push("run.initial = \"flat\" has no effect: static samples are independent equilibrium draws".into());
+        }
+        if scene.run.equilibration > 0 && stepping == Stepping::Independent {
+            notes.push("run.equilibration is skipped: static samples are independent equilibrium draws".into());
+        }
+        if scene.run.initial == Initial::Flat && stepping != Stepping::Independent {
+            let need = 5.0 / slowest.0;
+            let have = scene.run.equilibration as f64 * dt;
+            if have < need {
+                notes.push(format!(
+                    "run.initial = \"flat\" with equilibration time {have:.3e} < 5/slowest rate = {need:.3e}: early samples are not in equilibrium"
+                ));
+            }
+        }
+
+        let factor = |every: u64| -> f64 {
+            if stepping == Stepping::Independent {
+                return 0.0;
+            }
+            integrator.step_factor(slowest.0).powf(every as f64)
+        };
+        let c = 0usize; // the height: every model's first component
+        let cname = model.components()[c];
+        let mut observers: Vec<Box<dyn ObserverSpec>> = Vec::new();
+        if let Some(sp) = &scene.observe.spectrum {
+            let bins = Binning::new(&ms, sp.bins);
+            let n_obs = scene.run.steps / sp.every;
+            let m = model.as_ref();
+            let th = |k: usize| m.spectrum_theory(c, ms.q[k]);
+            observers.push(Box::new(SpectrumSpec::new(c, cname, sp.every, bins, &ms, th, factor(sp.every), n_obs, bins_doc(sp.bins, &ms))));
+        }
+        if let Some(cs) = &scene.observe.correlation {
+            let bins = Binning::new(&ms, cs.bins);
+            let n_obs = scene.run.steps / cs.every;
+            let m = model.as_ref();
+            let th = |k: usize, t: f64| m.correlation_theory(c, ms.q[k], t, &kinetics);
+            observers.push(Box::new(CorrelationSpec::new(
+                c,
+                cname,
+                cs.every,
+                cs.max_lag as usize,
+                dt,
+                bins,
+                &ms,
+                th,
+                factor(cs.every),
+                n_obs,
+                bins_doc(cs.bins, &ms),
+            )));
+        }
+        Ok(Plan { scene, model, kinetics, modes: ms, ops, integrator, equilibrium, stepping, observers, slowest, stiffest, notes })
+    }
+
+    pub fn schedule(&self) -> Schedule {
+        Schedule::new(self.observers.iter().map(|o| o.every()).collect(), self.scene.run.steps)
+    }
+
+    /// Complex-mode updates one replica performs (the benchmark's unit).
+    pub fn mode_updates_per_replica(&self) -> u64 {
+        let comps = self.model.components().len() as u64;
+        let m = self.modes.len() as u64;
+        let updates = match self.stepping {
+            Stepping::Independent | Stepping::Jump => self.schedule().count() as u64 + u64::from(self.scene.run.equilibration > 0),
+            Stepping::EveryDt => self.scene.run.steps + self.scene.run.equilibration,
+        };
+        comps * m * updates
+    }
+
+    /// The plan, as `flicker check` prints it.
+    pub fn describe(&self, threads: usize) -> String {
+        let s = &self.scene;
+        let ms = &self.modes;
+        let mut out = String::new();
+        out += &format!("scene {} ({})\n", s.name, s.file);
+        for o in &s.overrides {
+            out += &format!("  override: --set {o}\n");
+        }
+        out += "model:\n";
+        for l in self.model.describe() {
+            out += &format!("  {l}\n");
+        }
+        out += &format!("  kinetics: {}\n", self.kinetics.describe());
+        out += &format!(
+            "fields evolved: {} on a {}x{} grid, L = {:.4e}: {} independent Fourier modes ({} complex, {} real Nyquist), q = 0 pinned\n",
+            self.model.components().join(", "),
+            ms.n,
+            ms.n,
+            ms.length,
+            ms.len(),
+            ms.n_complex,
+            ms.len() - ms.n_complex
+        );
+        out += &format!("  q from {:.4e} to {:.4e} (corner)\n", 2.0 * std::f64::consts::PI / ms.length, ms.q_corner());
+        out += &format!("integrator: {}, stepping {}\n", self.integrator.name(), self.stepping.describe());
+        let why = match (s.dynamics.integrator, self.stepping) {
+            (IntegratorKind::Exact, Stepping::Independent) => "the scene observes only static quantities, so nothing needs the trajectory",
+            (IntegratorKind::Exact, _) => "time correlations need the trajectory, and the exact update is unbiased at any interval",
+            _ => "the scene asks for an explicit scheme",
+        };
+        out += &format!("  why: {why}\n");
+        let dt = s.dynamics.dt;
+        out += &format!(
+            "  slowest mode: rate {:.4e} (1/rate = {:.4e}) at |q| = {:.4e}; stiffest: rate {:.4e} at |q| = {:.4e}, rate*dt = {:.4e}\n",
+            self.slowest.0,
+            1.0 / self.slowest.0,
+            ms.q[self.slowest.1],
+            self.stiffest.0,
+            ms.q[self.stiffest.1],
+            self.stiffest.0 * dt
+        );
+        if s.dynamics.integrator.is_explicit() {
+            let scheme = if s.dynamics.integrator == IntegratorKind::Heun { Scheme::Heun } else { Scheme::EulerMaruyama };
+            let x = self.stiffest.0 * dt;
+            out += &format!(
+                "  largest stable dt {:.6e}; stationary variance bias of the stiffest mode: x{:.6}\n",
+                2.0 / self.stiffest.0,
+                if x < 2.0 { crate::integrate::explicit::variance_ratio(scheme, x) } else { f64::INFINITY }
+            );
+        }
+        let run = &s.run;
+        out += &format!(
+            "run: {} replicas x {} steps (dt = {:.4e}, time {:.4e} = {:.3e} slowest relaxation times), equilibration {} steps, seed {}\n",
+            run.replicas,
+            run.steps,
+            dt,
+            run.steps as f64 * dt,
+            run.steps as f64 * dt * self.slowest.0,
+            run.equilibration,
+            run.seed
+        );
+        out += "observers:\n";
+        for o in &self.observers {
+            out += &format!("  {}\n", o.describe());
+        }
+        for n in &self.notes {
+            out += &format!("note: {n}\n");
+        }
+        let mem = memory_estimate(s, self.model.components().len(), threads);
+        let updates = self.mode_updates_per_replica() as f64 * run.replicas as f64;
+        out += &format!(
+            "cost: {:.3e} mode-updates in all (about {:.1} s at 1e8 per second per thread on {threads} threads); memory about {:.1} MiB\n",
+            updates,
+            updates / 1e8 / threads as f64,
+            mem as f64 / 2f64.powi(20)
+        );
+        out
+    }
+}
+
+fn observer_everys(s: &Scene) -> Vec<u64> {
+    let mut v = Vec::new();
+    if let Some(sp) = &s.observe.spectrum {
+        v.push(sp.every);
+    }
+    if let Some(c) = &s.observe.correlation {
+        v.push(c.every);
+    }
+    v
+}
+
+fn lcm_capped(a: u64, b: u64, cap: u64) -> u64 {
+    fn gcd(a: u64, b: u64) -> u64 {
+        if b == 0 { a } else { gcd(b, a % b) }
+    }
+    (a / gcd(a, b)).saturating_mul(b).min(cap)
+}
+
+/// Bytes a run needs: per-mode operators and coefficient tables, and per replica
+/// in flight the fields and correlation history.
+pub fn memory_estimate(s: &Scene, components: usize, threads: usize) -> u64 {
+    let n = s.box_.n as u64;
+    let modes = n * n / 2 + 2;
+    let comps = components as u64;
+    let tables = 8 * modes * comps * comps * 6;
+    let history = s.observe.correlation.as_ref().map(|c| (c.max_lag + 1) * modes * 16).unwrap_or(0);
+    let in_flight = (threads as u64).min(s.run.replicas).max(1);
+    tables + in_flight * (comps * modes * 16 + history)
+}
+
+/// Physical memory in bytes (from /proc/meminfo; 16 GiB if unknown).
+pub fn available_memory() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|k| k.parse::<u64>().ok())
+        })
+        .map(|kb| kb * 1024)
+        .unwrap_or(16 << 30)
+}

@@ -1,0 +1,668 @@
+//! Scene files: TOML text -> validated [`Scene`].
+//!
+//! One pass reads every key by its dotted path, checks its type and range, and
+//! reports the first problem as one line naming the file, line, key and the allowed
+//! range. Unknown keys are errors. Nothing downstream re-validates.
+
+use crate::error::{Error, Result};
+use std::cell::RefCell;
+use std::collections::{BTreeSet, HashMap};
+use std::path::Path;
+use toml::{Table, Value};
+
+/// Which membrane model the scene asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModelKind {
+    ElasticSurface,
+}
+
+impl ModelKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::ElasticSurface => "elastic-surface",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KineticsKind {
+    Rouse,
+    Zimm,
+    RouseZimm,
+}
+
+impl KineticsKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            KineticsKind::Rouse => "rouse",
+            KineticsKind::Zimm => "zimm",
+            KineticsKind::RouseZimm => "rouse+zimm",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum IntegratorKind {
+    Exact,
+    EulerMaruyama,
+    Heun,
+}
+
+impl IntegratorKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorKind::Exact => "exact",
+            IntegratorKind::EulerMaruyama => "euler-maruyama",
+            IntegratorKind::Heun => "heun",
+        }
+    }
+    pub fn is_explicit(self) -> bool {
+        !matches!(self, IntegratorKind::Exact)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Initial {
+    /// An exact draw of the equilibrium distribution (linear models).
+    Equilibrium,
+    /// h = 0 everywhere.
+    Flat,
+}
+
+/// How wave vectors are grouped into radial bins.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bins {
+    /// One bin per distinct |q| of the grid.
+    Distinct,
+    /// This many equal-width shells in |q| on (0, q_corner].
+    Shells(usize),
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Membrane {
+    pub model: ModelKind,
+    pub kappa: f64,
+    pub tension: f64,
+    pub kt: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct BoxSpec {
+    pub n: usize,
+    pub length: f64,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dynamics {
+    pub kinetics: KineticsKind,
+    pub viscosity: Option<f64>,
+    pub friction: Option<f64>,
+    pub integrator: IntegratorKind,
+    pub dt: f64,
+    /// Explicit opt-in to run an explicit scheme beyond its stability limit.
+    pub allow_unstable: bool,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Run {
+    pub steps: u64,
+    pub equilibration: u64,
+    pub replicas: u64,
+    pub seed: u64,
+    pub initial: Initial,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct SpectrumSpec {
+    pub every: u64,
+    pub bins: Bins,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct CorrelationSpec {
+    pub every: u64,
+    pub max_lag: u64,
+    pub bins: Bins,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observe {
+    pub spectrum: Option<SpectrumSpec>,
+    pub correlation: Option<CorrelationSpec>,
+}
+
+/// A validated scene. `resolved` is the TOML text of every key with defaults filled
+/// in (and `--set` overrides applied): stored in every output file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    pub name: String,
+    pub file: String,
+    pub membrane: Membrane,
+    pub box_: BoxSpec,
+    pub dynamics: Dynamics,
+    pub run: Run,
+    pub observe: Observe,
+    pub overrides: Vec<String>,
+    pub resolved: String,
+}
+
+impl Scene {
+    /// Grid spacing a = L/n.
+    pub fn spacing(&self) -> f64 {
+        self.box_.length / self.box_.n as f64
+    }
+    pub fn area(&self) -> f64 {
+        self.box_.length * self.box_.length
+    }
+    /// Smallest nonzero wave number 2 pi / L.
+    pub fn q_min(&self) -> f64 {
+        2.0 * std::f64::consts::PI / self.box_.length
+    }
+}
+
+/// Read and validate a scene file, applying `--set KEY=VALUE` overrides first.
+pub fn load(path: &Path, overrides: &[String]) -> Result<Scene> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => Error::input(format!("{file}: scene file not found")),
+        _ => Error::input(format!("{file}: cannot read scene file: {e}")),
+    })?;
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
+    parse(&text, &file, &name, overrides)
+}
+
+/// Parse scene text. `file` names the source in messages, `name` the scene.
+pub fn parse(text: &str, file: &str, name: &str, overrides: &[String]) -> Result<Scene> {
+    let mut root: Table = toml::from_str(text).map_err(|e| {
+        let line = e.span().map(|s| line_of(text, s.start));
+        let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
+        match line {
+            Some(l) => Error::input(format!("{file}:{l}: TOML syntax error: {msg}")),
+            None => Error::input(format!("{file}: TOML syntax error: {msg}")),
+        }
+    })?;
+    let mut lines = HashMap::new();
+    if let Ok(spanned) = toml::de::DeTable::parse(text) {
+        collect_lines(text, spanned.get_ref(), "", &mut lines);
+    }
+    let mut set_paths = BTreeSet::new();
+    for o in overrides {
+        let (key, value) = apply_override(&mut root, o, file)?;
+        lines.remove(&key);
+        set_paths.insert(key);
+        let _ = value;
+    }
+    let r = Reader { file, root: &root, lines: &lines, set: &set_paths, used: RefCell::new(BTreeSet::new()) };
+    let scene = read_scene(&r, name, overrides)?;
+    r.check_unknown()?;
+    Ok(scene)
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+}
+
+fn collect_lines(text: &str, t: &toml::de::DeTable, prefix: &str, out: &mut HashMap<String, usize>) {
+    for (k, v) in t.iter() {
+        let path = if prefix.is_empty() { k.get_ref().to_string() } else { format!("{prefix}.{}", k.get_ref()) };
+        out.insert(path.clone(), line_of(text, k.span().start));
+        if let toml::de::DeValue::Table(sub) = v.get_ref() {
+            collect_lines(text, sub, &path, out);
+        }
+    }
+}
+
+/// Apply one `KEY=VALUE` override. The value is read as a TOML value; if that
+/// fails it is taken as a string (so `--set dynamics.integrator=heun` works).
+fn apply_override(root: &mut Table, o: &str, file: &str) -> Result<(String, Value)> {
+    let Some((key, raw)) = o.split_once('=') else {
+        return Err(Error::input(format!("--set {o}: expected KEY=VALUE, e.g. --set membrane.kappa=12.5")));
+    };
+    let key = key.trim().to_string();
+    if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
+        return Err(Error::input(format!("--set {o}: empty key")));
+    }
+    let raw = raw.trim();
+    let value = match toml::from_str::<Table>(&format!("v = {raw}")) {
+        Ok(mut t) => t.remove("v").unwrap(),
+        Err(_) => Value::String(raw.to_string()),
+    };
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut t = &mut *root;
+    for (i, p) in parts[..parts.len() - 1].iter().enumerate() {
+        let entry = t.entry(p.to_string()).or_insert_with(|| Value::Table(Table::new()));
+        match entry {
+            Value::Table(sub) => t = sub,
+            _ => {
+                return Err(Error::input(format!(
+                    "{file}: --set {key}: {} is not a table",
+                    parts[..=i].join(".")
+                )));
+            }
+        }
+    }
+    t.insert(parts[parts.len() - 1].to_string(), value.clone());
+    Ok((key, value))
+}
+
+/// Allowed range of a number, printed in messages.
+#[derive(Clone, Copy, Debug)]
+pub enum Range {
+    Positive,
+    NonNegative,
+    Any,
+    /// lo <= x <= hi
+    Closed(f64, f64),
+    /// lo < x <= hi
+    OpenClosed(f64, f64),
+}
+
+impl Range {
+    fn contains(self, x: f64) -> bool {
+        match self {
+            Range::Positive => x > 0.0,
+            Range::NonNegative => x >= 0.0,
+            Range::Any => true,
+            Range::Closed(lo, hi) => x >= lo && x <= hi,
+            Range::OpenClosed(lo, hi) => x > lo && x <= hi,
+        }
+    }
+    fn describe(self) -> String {
+        match self {
+            Range::Positive => "a finite number > 0".into(),
+            Range::NonNegative => "a finite number >= 0".into(),
+            Range::Any => "a finite number".into(),
+            Range::Closed(lo, hi) => format!("a number in [{lo}, {hi}]"),
+            Range::OpenClosed(lo, hi) => format!("a number in ({lo}, {hi}]"),
+        }
+    }
+}
+
+/// Largest positive float a scene may give: leaves room for products of two.
+const BIG: f64 = 1e150;
+
+struct Reader<'a> {
+    file: &'a str,
+    root: &'a Table,
+    lines: &'a HashMap<String, usize>,
+    set: &'a BTreeSet<String>,
+    used: RefCell<BTreeSet<String>>,
+}
+
+impl Reader<'_> {
+    fn lookup(&self, path: &str) -> Option<&Value> {
+        let mut cur: &Value = self.root.get(path.split('.').next()?)?;
+        for p in path.split('.').skip(1) {
+            cur = cur.as_table()?.get(p)?;
+        }
+        Some(cur)
+    }
+
+    /// "file:line" for a key, or "file (--set)" for an override.
+    fn at(&self, path: &str) -> String {
+        if self.set.contains(path) {
+            format!("{} (--set {path})", self.file)
+        } else if let Some(l) = self.lines.get(path) {
+            format!("{}:{l}", self.file)
+        } else {
+            self.file.to_string()
+        }
+    }
+
+    fn get(&self, path: &str) -> Option<&Value> {
+        self.used.borrow_mut().insert(path.to_string());
+        self.lookup(path)
+    }
+
+    fn missing(&self, path: &str, what: &str) -> Error {
+        Error::input(format!("{}: missing key {path} ({what})", self.file))
+    }
+
+    fn bad(&self, path: &str, v: &Value, what: &str) -> Error {
+        Error::input(format!("{}: {path} = {}: must be {what}", self.at(path), show(v)))
+    }
+
+    fn f64_opt(&self, path: &str, range: Range) -> Result<Option<f64>> {
+        let Some(v) = self.get(path) else { return Ok(None) };
+        let x = match v {
+            Value::Float(x) => *x,
+            Value::Integer(i) => *i as f64,
+            _ => return Err(self.bad(path, v, &range.describe())),
+        };
+        if !x.is_finite() || x.abs() > BIG || !range.contains(x) {
+            let extra = if x.is_finite() && x.abs() > BIG { format!(" with |x| <= {BIG:e}") } else { String::new() };
+            return Err(self.bad(path, v, &format!("{}{extra}", range.describe())));
+        }
+        Ok(Some(x))
+    }
+
+    fn f64(&self, path: &str, default: Option<f64>, range: Range, what: &str) -> Result<f64> {
+        match self.f64_opt(path, range)? {
+            Some(x) => Ok(x),
+            None => default.ok_or_else(|| self.missing(path, what)),
+        }
+    }
+
+    fn u64_opt(&self, path: &str, lo: u64, hi: u64) -> Result<Option<u64>> {
+        let Some(v) = self.get(path) else { return Ok(None) };
+        let range = format!("an integer in [{lo}, {hi}]");
+        match v {
+            Value::Integer(i) if *i >= lo as i64 && (*i as u64) <= hi && *i >= 0 => Ok(Some(*i as u64)),
+            _ => Err(self.bad(path, v, &range)),
+        }
+    }
+
+    fn u64(&self, path: &str, default: Option<u64>, lo: u64, hi: u64, what: &str) -> Result<u64> {
+        match self.u64_opt(path, lo, hi)? {
+            Some(x) => Ok(x),
+            None => default.ok_or_else(|| self.missing(path, what)),
+        }
+    }
+
+    fn choice<'c>(&self, path: &str, allowed: &[&'c str], default: Option<&'c str>, what: &str) -> Result<&'c str> {
+        let list = allowed.iter().map(|a| format!("\"{a}\"")).collect::<Vec<_>>().join(", ");
+        match self.get(path) {
+            None => default.ok_or_else(|| self.missing(path, &format!("{what}: one of {list}"))),
+            Some(Value::String(s)) => allowed
+                .iter()
+                .find(|a| **a == s.as_str())
+                .copied()
+                .ok_or_else(|| self.bad(path, &Value::String(s.clone()), &format!("one of {list}"))),
+            Some(v) => Err(self.bad(path, v, &format!("one of {list}"))),
+        }
+    }
+
+    fn bool(&self, path: &str, default: bool) -> Result<bool> {
+        match self.get(path) {
+            None => Ok(default),
+            Some(Value::Boolean(b)) => Ok(*b),
+            Some(v) => Err(self.bad(path, v, "true or false")),
+        }
+    }
+
+    fn has_table(&self, path: &str) -> Result<bool> {
+        match self.lookup(path) {
+            None => Ok(false),
+            Some(Value::Table(_)) => {
+                self.used.borrow_mut().insert(path.to_string());
+                Ok(true)
+            }
+            Some(v) => Err(self.bad(path, v, "a table")),
+        }
+    }
+
+    fn bins(&self, path: &str, default: Bins) -> Result<Bins> {
+        let what = "\"distinct\" or a number of radial shells (integer in [1, 100000])";
+        match self.get(path) {
+            None => Ok(default),
+            Some(Value::String(s)) if s == "distinct" => Ok(Bins::Distinct),
+            Some(Value::Integer(i)) if *i >= 1 && *i <= 100_000 => Ok(Bins::Shells(*i as usize)),
+            Some(v) => Err(self.bad(path, v, what)),
+        }
+    }
+
+    /// Every key in the file must have been read by the schema.
+    fn check_unknown(&self) -> Result<()> {
+        let used = self.used.borrow();
+        let mut stack: Vec<(String, &Table)> = vec![(String::new(), self.root)];
+        while let Some((prefix, t)) = stack.pop() {
+            let mut keys: Vec<_> = t.iter().collect();
+            keys.sort_by(|a, b| a.0.cmp(b.0));
+            for (k, v) in keys {
+                let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                if !used.contains(&path) {
+                    let siblings: Vec<String> = used
+                        .iter()
+                        .filter_map(|u| {
+                            let rest = if prefix.is_empty() { Some(u.as_str()) } else { u.strip_prefix(&format!("{prefix}.")) };
+                            rest.filter(|r| !r.contains('.')).map(|r| r.to_string())
+                        })
+                        .collect();
+                    let table = if prefix.is_empty() { "the top level".to_string() } else { format!("[{prefix}]") };
+                    return Err(Error::input(format!(
+                        "{}: unknown key {path} (known in {table}: {})",
+                        self.at(&path),
+                        siblings.join(", ")
+                    )));
+                }
+                if let Value::Table(sub) = v {
+                    stack.push((path, sub));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn show(v: &Value) -> String {
+    match v {
+        Value::String(s) => format!("\"{s}\""),
+        Value::Float(x) => format!("{x}"),
+        other => other.to_string(),
+    }
+}
+
+/// Largest grid side accepted before the memory check even starts.
+pub const MAX_N: u64 = 1 << 16;
+
+fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
+    for t in ["membrane", "box", "dynamics", "run", "observe"] {
+        r.has_table(t)?;
+    }
+    let model = match r.choice("membrane.model", &["elastic-surface"], Some("elastic-surface"), "the membrane model")? {
+        _ => ModelKind::ElasticSurface,
+    };
+    let kappa = r.f64("membrane.kappa", None, Range::Positive, "bending rigidity, energy units")?;
+    let kt = r.f64("membrane.kT", Some(1.0), Range::Positive, "thermal energy")?;
+    let n = r.u64("box.n", None, 4, MAX_N, "points per side, even, >= 4")?;
+    if n % 2 != 0 {
+        let v = r.lookup("box.n").unwrap();
+        return Err(r.bad("box.n", v, &format!("an even integer in [4, {MAX_N}]")));
+    }
+    let length = r.f64("box.length", None, Range::Positive, "box side, length units")?;
+    let q_min = 2.0 * std::f64::consts::PI / length;
+    // Negative tension is allowed while every grid mode stays stable: sigma > -kappa q_min^2.
+    let tension = r.f64("membrane.tension", Some(0.0), Range::Any, "surface tension")?;
+    let sigma_floor = -kappa * q_min * q_min;
+    if tension <= sigma_floor {
+        let v = r.lookup("membrane.tension").unwrap();
+        return Err(r.bad(
+            "membrane.tension",
+            v,
+            &format!("> -kappa*(2 pi/L)^2 = {sigma_floor:.6e} (a more negative tension makes the longest mode unstable)"),
+        ));
+    }
+    let membrane = Membrane { model, kappa, tension, kt };
+    let box_ = BoxSpec { n: n as usize, length };
+
+    let kinetics = match r.choice("dynamics.kinetics", &["rouse", "zimm", "rouse+zimm"], None, "kinetic coefficient")? {
+        "rouse" => KineticsKind::Rouse,
+        "zimm" => KineticsKind::Zimm,
+        _ => KineticsKind::RouseZimm,
+    };
+    let viscosity = r.f64_opt("dynamics.viscosity", Range::Positive)?;
+    let friction = r.f64_opt("dynamics.friction", Range::Positive)?;
+    let needs_visc = matches!(kinetics, KineticsKind::Zimm | KineticsKind::RouseZimm);
+    let needs_fric = matches!(kinetics, KineticsKind::Rouse | KineticsKind::RouseZimm);
+    if needs_visc && viscosity.is_none() {
+        return Err(r.missing("dynamics.viscosity", &format!("solvent viscosity eta, needed by kinetics = \"{}\"", kinetics.name())));
+    }
+    if needs_fric && friction.is_none() {
+        return Err(r.missing("dynamics.friction", &format!("friction zeta per area, needed by kinetics = \"{}\"", kinetics.name())));
+    }
+    if !needs_visc && viscosity.is_some() {
+        return Err(Error::input(format!(
+            "{}: dynamics.viscosity is not used by kinetics = \"rouse\" (use \"zimm\" or \"rouse+zimm\", or remove the key)",
+            r.at("dynamics.viscosity")
+        )));
+    }
+    if !needs_fric && friction.is_some() {
+        return Err(Error::input(format!(
+            "{}: dynamics.friction is not used by kinetics = \"zimm\" (use \"rouse\" or \"rouse+zimm\", or remove the key)",
+            r.at("dynamics.friction")
+        )));
+    }
+    let integrator = match r.choice("dynamics.integrator", &["exact", "euler-maruyama", "heun"], Some("exact"), "integrator")? {
+        "exact" => IntegratorKind::Exact,
+        "euler-maruyama" => IntegratorKind::EulerMaruyama,
+        _ => IntegratorKind::Heun,
+    };
+    let dt = r.f64("dynamics.dt", None, Range::Positive, "time step, time units")?;
+    let allow_unstable = r.bool("dynamics.allow_unstable", false)?;
+    let dynamics = Dynamics { kinetics, viscosity, friction, integrator, dt, allow_unstable };
+
+    let steps = r.u64("run.steps", None, 1, u64::MAX / 4, "number of time steps")?;
+    let equilibration = r.u64("run.equilibration", Some(0), 0, u64::MAX / 4, "")?;
+    let replicas = r.u64("run.replicas", Some(1), 1, 10_000_000, "")?;
+    let seed = r.u64("run.seed", Some(1), 0, i64::MAX as u64, "")?;
+    let initial = match r.choice("run.initial", &["equilibrium", "flat"], Some("equilibrium"), "start state")? {
+        "flat" => Initial::Flat,
+        _ => Initial::Equilibrium,
+    };
+    let run = Run { steps, equilibration, replicas, seed, initial };
+
+    let spectrum = if r.has_table("observe.spectrum")? {
+        let every = r.u64("observe.spectrum.every", Some(1), 1, steps, "")?;
+        let bins = r.bins("observe.spectrum.bins", Bins::Distinct)?;
+        Some(SpectrumSpec { every, bins })
+    } else {
+        None
+    };
+    let correlation = if r.has_table("observe.correlation")? {
+        let every = r.u64("observe.correlation.every", Some(1), 1, steps, "")?;
+        let max_lag = r.u64("observe.correlation.max_lag", None, 1, 1_000_000, "number of lags (in observations)")?;
+        if (max_lag + 1) * every > steps {
+            let v = r.lookup("observe.correlation.max_lag").unwrap();
+            return Err(r.bad(
+                "observe.correlation.max_lag",
+                v,
+                &format!("at most run.steps/every - 1 = {} so that at least one time origin fits", (steps / every).saturating_sub(1)),
+            ));
+        }
+        let default_bins = spectrum.as_ref().map(|s| s.bins).unwrap_or(Bins::Distinct);
+        let bins = r.bins("observe.correlation.bins", default_bins)?;
+        Some(CorrelationSpec { every, max_lag, bins })
+    } else {
+        None
+    };
+    if spectrum.is_none() && correlation.is_none() {
+        return Err(Error::input(format!(
+            "{}: nothing to observe: add [observe.spectrum] and/or [observe.correlation]",
+            r.file
+        )));
+    }
+    let observe = Observe { spectrum, correlation };
+
+    let mut scene = Scene {
+        name: name.to_string(),
+        file: r.file.to_string(),
+        membrane,
+        box_,
+        dynamics,
+        run,
+        observe,
+        overrides: overrides.to_vec(),
+        resolved: String::new(),
+    };
+    scene.resolved = resolved_toml(&scene);
+    Ok(scene)
+}
+
+/// The scene with every default filled in, as TOML.
+pub fn resolved_toml(s: &Scene) -> String {
+    let mut out = String::new();
+    let f = |x: f64| format!("{x:e}");
+    let bins = |b: Bins| match b {
+        Bins::Distinct => "\"distinct\"".to_string(),
+        Bins::Shells(k) => k.to_string(),
+    };
+    out += &format!("# resolved scene '{}' (from {})\n", s.name, s.file);
+    for o in &s.overrides {
+        out += &format!("# --set {o}\n");
+    }
+    out += "[membrane]\n";
+    out += &format!("model = \"{}\"\nkappa = {}\ntension = {}\nkT = {}\n", s.membrane.model.name(), f(s.membrane.kappa), f(s.membrane.tension), f(s.membrane.kt));
+    out += &format!("\n[box]\nn = {}\nlength = {}\n", s.box_.n, f(s.box_.length));
+    let d = &s.dynamics;
+    out += &format!("\n[dynamics]\nkinetics = \"{}\"\n", d.kinetics.name());
+    if let Some(v) = d.viscosity {
+        out += &format!("viscosity = {}\n", f(v));
+    }
+    if let Some(z) = d.friction {
+        out += &format!("friction = {}\n", f(z));
+    }
+    out += &format!("integrator = \"{}\"\ndt = {}\nallow_unstable = {}\n", d.integrator.name(), f(d.dt), d.allow_unstable);
+    let r = &s.run;
+    let init = match r.initial {
+        Initial::Equilibrium => "equilibrium",
+        Initial::Flat => "flat",
+    };
+    out += &format!(
+        "\n[run]\nsteps = {}\nequilibration = {}\nreplicas = {}\nseed = {}\ninitial = \"{init}\"\n",
+        r.steps, r.equilibration, r.replicas, r.seed
+    );
+    if let Some(sp) = &s.observe.spectrum {
+        out += &format!("\n[observe.spectrum]\nevery = {}\nbins = {}\n", sp.every, bins(sp.bins));
+    }
+    if let Some(c) = &s.observe.correlation {
+        out += &format!("\n[observe.correlation]\nevery = {}\nmax_lag = {}\nbins = {}\n", c.every, c.max_lag, bins(c.bins));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OK: &str = r#"
+[membrane]
+kappa = 20.0
+[box]
+n = 16
+length = 10.0
+[dynamics]
+kinetics = "zimm"
+viscosity = 1.0
+dt = 0.01
+[run]
+steps = 100
+[observe.spectrum]
+every = 10
+"#;
+
+    #[test]
+    fn parses_and_resolves() {
+        let s = parse(OK, "t.toml", "t", &[]).unwrap();
+        assert_eq!(s.box_.n, 16);
+        assert_eq!(s.membrane.kt, 1.0);
+        // The resolved text parses back to the same scene.
+        let again = parse(&s.resolved, "t.toml", "t", &[]).unwrap();
+        assert_eq!(again.membrane, s.membrane);
+        assert_eq!(again.dynamics, s.dynamics);
+    }
+
+    #[test]
+    fn errors_name_key_and_line() {
+        let bad = OK.replace("n = 16", "n = 15");
+        let e = parse(&bad, "t.toml", "t", &[]).unwrap_err().to_string();
+        assert!(e.contains("t.toml:5") && e.contains("box.n"), "{e}");
+        let bad = OK.replace("kappa = 20.0", "kappa = 20.0\nkapa = 1");
+        let e = parse(&bad, "t.toml", "t", &[]).unwrap_err().to_string();
+        assert!(e.contains("unknown key membrane.kapa"), "{e}");
+        let e = parse(OK, "t.toml", "t", &["membrane.kappa=-1".into()]).unwrap_err().to_string();
+        assert!(e.contains("--set membrane.kappa") && e.contains("> 0"), "{e}");
+        let e = parse(OK, "t.toml", "t", &["membrane.kappa=nan".into()]).unwrap_err().to_string();
+        assert!(e.contains("membrane.kappa"), "{e}");
+    }
+
+    #[test]
+    fn overrides_apply() {
+        let s = parse(OK, "t.toml", "t", &["dynamics.integrator=heun".into(), "membrane.kappa=12.5".into()]).unwrap();
+        assert_eq!(s.dynamics.integrator, IntegratorKind::Heun);
+        assert_eq!(s.membrane.kappa, 12.5);
+        assert!(s.resolved.contains("# --set membrane.kappa=12.5"));
+    }
+}
