@@ -4,7 +4,7 @@
 use crate::error::{Error, Result};
 use crate::integrate::{Fields, Gap};
 use crate::noise::Noise;
-use crate::observe::{BlockedSeries, Section};
+use crate::observe::{Section, SeriesSet};
 use crate::plan::{Plan, Stepping};
 use crate::scene::Initial;
 use indicatif::ProgressBar;
@@ -13,7 +13,7 @@ use std::ops::Range;
 
 /// Results of a run: one merged series and one reduced section per observer.
 pub struct Outcome {
-    pub series: Vec<BlockedSeries>,
+    pub series: Vec<SeriesSet>,
     pub sections: Vec<Section>,
     pub replicas: Range<u64>,
     pub wall_seconds: f64,
@@ -23,9 +23,9 @@ pub struct Outcome {
 /// Run replicas `range` of the plan's ensemble.
 pub fn run(plan: &Plan, range: Range<u64>, progress: &ProgressBar) -> Result<Outcome> {
     let start = std::time::Instant::now();
-    let per_replica: Vec<Result<Vec<BlockedSeries>>> =
+    let per_replica: Vec<Result<Vec<SeriesSet>>> =
         range.clone().into_par_iter().map(|r| run_replica(plan, r, progress)).collect();
-    let mut merged: Vec<BlockedSeries> = plan.observers.iter().map(|o| o.empty()).collect();
+    let mut merged: Vec<SeriesSet> = plan.observers.iter().map(|o| o.empty()).collect();
     for res in per_replica {
         let series = res?;
         for (m, s) in merged.iter_mut().zip(&series) {
@@ -44,7 +44,7 @@ pub fn run(plan: &Plan, range: Range<u64>, progress: &ProgressBar) -> Result<Out
 }
 
 /// One replica from its start state through every observation.
-pub fn run_replica(plan: &Plan, replica: u64, progress: &ProgressBar) -> Result<Vec<BlockedSeries>> {
+pub fn run_replica(plan: &Plan, replica: u64, progress: &ProgressBar) -> Result<Vec<SeriesSet>> {
     let s = &plan.scene;
     let ms = &plan.modes;
     let mut noise = Noise::for_replica(s.run.seed, replica);

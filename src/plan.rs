@@ -181,11 +181,19 @@ impl Plan {
             }
         }
 
-        let factor = |every: u64| -> f64 {
-            if stepping == Stepping::Independent {
-                return 0.0;
+        // Per-observation amplitude factor of each mode's slowest eigen-rate: sets block lengths.
+        let slow_rate: Vec<f64> = (0..ms.len())
+            .map(|m| ops.iter().map(|o| o.rates[m * o.energy.dim]).fold(f64::INFINITY, f64::min))
+            .collect();
+        let factor_for = |every: u64| {
+            let integ = integrator.as_ref();
+            let slow = &slow_rate;
+            move |m: usize| -> f64 {
+                if stepping == Stepping::Independent {
+                    return 0.0;
+                }
+                integ.step_factor(slow[m]).powf(every as f64)
             }
-            integrator.step_factor(slowest.0).powf(every as f64)
         };
         let c = 0usize; // the height: every model's first component
         let cname = model.components()[c];
@@ -195,7 +203,7 @@ impl Plan {
             let n_obs = scene.run.steps / sp.every;
             let m = model.as_ref();
             let th = |k: usize| m.spectrum_theory(c, ms.q[k]);
-            observers.push(Box::new(SpectrumSpec::new(c, cname, sp.every, bins, &ms, th, factor(sp.every), n_obs, bins_doc(sp.bins, &ms))));
+            observers.push(Box::new(SpectrumSpec::new(c, cname, sp.every, bins, &ms, th, &factor_for(sp.every), n_obs, bins_doc(sp.bins, &ms))));
         }
         if let Some(cs) = &scene.observe.correlation {
             let bins = Binning::new(&ms, cs.bins);
@@ -211,7 +219,7 @@ impl Plan {
                 bins,
                 &ms,
                 th,
-                factor(cs.every),
+                &factor_for(cs.every),
                 n_obs,
                 bins_doc(cs.bins, &ms),
             )));

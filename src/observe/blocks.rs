@@ -9,13 +9,15 @@
 //! as fitted rates. Merging appends blocks in replica order, so the result does
 //! not depend on threads.
 
-/// Most blocks kept after merging; beyond this, neighbouring blocks are combined.
+/// Most blocks kept after merging by default; beyond this, neighbouring blocks are combined.
 pub const MAX_BLOCKS: usize = 2048;
 
 #[derive(Clone, Debug, PartialEq)]
 pub struct BlockedSeries {
     pub dim: usize,
     pub block_len: u64,
+    /// Blocks kept at most after merging.
+    pub max_blocks: usize,
     cur: Vec<f64>,
     cur_n: u64,
     /// Completed blocks: `dim` sums each.
@@ -25,7 +27,7 @@ pub struct BlockedSeries {
 
 impl BlockedSeries {
     pub fn new(dim: usize, block_len: u64) -> Self {
-        BlockedSeries { dim, block_len: block_len.max(1), cur: vec![0.0; dim], cur_n: 0, sums: Vec::new(), counts: Vec::new() }
+        BlockedSeries { dim, block_len: block_len.max(1), max_blocks: MAX_BLOCKS, cur: vec![0.0; dim], cur_n: 0, sums: Vec::new(), counts: Vec::new() }
     }
 
     /// Add one sample (a vector of `dim` numbers).
@@ -72,7 +74,7 @@ impl BlockedSeries {
         assert!(self.cur_n == 0 && other.cur_n == 0, "merge finished series only");
         self.sums.extend_from_slice(&other.sums);
         self.counts.extend_from_slice(&other.counts);
-        while self.counts.len() > MAX_BLOCKS {
+        while self.counts.len() > self.max_blocks.max(2) {
             self.halve();
         }
     }
@@ -154,6 +156,47 @@ impl BlockedSeries {
     /// Mean and its standard error.
     pub fn mean_err(&self) -> (Vec<f64>, Vec<f64>) {
         self.jackknife(|m| m.to_vec())
+    }
+}
+
+/// One [`BlockedSeries`] per bin, each with the block length its own correlation
+/// time needs: fast bins get many short blocks, slow bins fewer long ones.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeriesSet {
+    pub parts: Vec<BlockedSeries>,
+}
+
+impl SeriesSet {
+    /// `dim` numbers per sample in every part; `lens[i]` is part i's block length;
+    /// `budget` bounds the numbers kept in all parts' blocks together.
+    pub fn new(dim: usize, lens: &[u64], budget: usize) -> Self {
+        let per_part = budget / (dim * lens.len()).max(1);
+        let max_blocks = per_part.clamp(64, MAX_BLOCKS);
+        let parts = lens
+            .iter()
+            .map(|&l| {
+                let mut s = BlockedSeries::new(dim, l);
+                s.max_blocks = max_blocks;
+                s
+            })
+            .collect();
+        SeriesSet { parts }
+    }
+    pub fn finish(&mut self) {
+        self.parts.iter_mut().for_each(|p| p.finish());
+    }
+    pub fn merge(&mut self, other: &SeriesSet) {
+        for (a, b) in self.parts.iter_mut().zip(&other.parts) {
+            a.merge(b);
+        }
+    }
+    /// Fewest and most blocks over the parts.
+    pub fn block_range(&self) -> (usize, usize) {
+        let it = self.parts.iter().map(|p| p.n_blocks());
+        (it.clone().min().unwrap_or(0), it.max().unwrap_or(0))
+    }
+    pub fn n_samples(&self) -> u64 {
+        self.parts.first().map(|p| p.n_samples()).unwrap_or(0)
     }
 }
 

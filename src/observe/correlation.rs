@@ -1,7 +1,7 @@
 //! Time correlation C(q,t) = <x_q(t) x_q^*(0)>/A per bin, averaged over modes,
 //! time origins and replicas, with a fitted relaxation rate per bin.
 
-use super::{block_len_for, fit_rate, rows_to_show, z_stats, Accumulator, BlockedSeries, Data, ObserverSpec, Section};
+use super::{bin_factors, block_len_for, fit_rate, rows_to_show, z_stats, Accumulator, Data, ObserverSpec, Section, SeriesSet, BLOCK_BUDGET};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::Fields;
 use num_complex::Complex64;
@@ -20,8 +20,11 @@ pub struct CorrelationSpec {
     /// Lags used by the rate fit, per bin, chosen from theory alone.
     pub window: Vec<usize>,
     pub rate_theory: Vec<f64>,
-    pub block_len: u64,
+    /// Block length per bin, in time origins.
+    pub block_len: Vec<u64>,
     pub bins_doc: String,
+    /// Packed modes of the resolved bins: the only ones whose history is kept.
+    tracked: Vec<u32>,
 }
 
 impl CorrelationSpec {
@@ -36,7 +39,7 @@ impl CorrelationSpec {
         bins: Binning,
         ms: &ModeSet,
         theory: impl Fn(usize, f64) -> f64,
-        factor: f64,
+        factor: &dyn Fn(usize) -> f64,
         n_obs: u64,
         bins_doc: String,
     ) -> Self {
@@ -49,19 +52,29 @@ impl CorrelationSpec {
                 th[b * nl + l] = v;
             }
         }
-        let cut = (-2.0f64).exp();
+        // Fit window from theory alone: lags while C(t)/C(0) >= e^-2. A bin whose
+        // correlation falls below e^-3 within one lag is unresolved (window 0).
         let window: Vec<usize> = (0..bins.len())
             .map(|b| {
                 let row = &th[b * nl..(b + 1) * nl];
-                let w = row.iter().rposition(|&v| v >= cut * row[0]).unwrap_or(0);
-                w.max(1)
+                if !(row[1] >= (-3.0f64).exp() * row[0]) {
+                    return 0;
+                }
+                row.iter().rposition(|&v| v >= (-2.0f64).exp() * row[0]).unwrap_or(0).max(1)
             })
             .collect();
-        let rate_theory = (0..bins.len()).map(|b| fit_rate(&th[b * nl..(b + 1) * nl], dt_lag, window[b])).collect();
+        let rate_theory = (0..bins.len())
+            .map(|b| if window[b] == 0 { f64::NAN } else { fit_rate(&th[b * nl..(b + 1) * nl], dt_lag, window[b]) })
+            .collect();
         // A block must span many correlation times and many lag windows.
         let samples = n_obs.saturating_sub(max_lag as u64);
-        let block_len = block_len_for(factor * factor, samples, 256).max((4 * nl as u64).min(samples.max(1)));
+        let block_len = bin_factors(&bins, factor)
+            .iter()
+            .map(|f| block_len_for(f * f, samples, 256).max((4 * nl as u64).min(samples.max(1))))
+            .collect();
+        let tracked = (0..ms.len() as u32).filter(|&m| window[bins.bin_of[m as usize] as usize] > 0).collect();
         CorrelationSpec {
+            tracked,
             component,
             component_name: component_name.into(),
             every,
@@ -84,7 +97,7 @@ impl CorrelationSpec {
 
 struct CorrelationAcc<'a> {
     spec: &'a CorrelationSpec,
-    series: BlockedSeries,
+    series: SeriesSet,
     /// Ring of the last max_lag+1 snapshots.
     ring: Vec<Vec<Complex64>>,
     seen: usize,
@@ -93,9 +106,13 @@ struct CorrelationAcc<'a> {
 
 impl Accumulator for CorrelationAcc<'_> {
     fn observe(&mut self, x: &Fields) {
-        let nl = self.spec.lags();
+        let spec = self.spec;
+        let nl = spec.lags();
         let slot = self.seen % nl;
-        self.ring[slot].copy_from_slice(&x.c[self.spec.component]);
+        let field = &x.c[spec.component];
+        for (dst, &m) in self.ring[slot].iter_mut().zip(&spec.tracked) {
+            *dst = field[m as usize];
+        }
         self.seen += 1;
         if self.seen < nl {
             return;
@@ -104,19 +121,19 @@ impl Accumulator for CorrelationAcc<'_> {
         let now = &self.ring[slot];
         for l in 0..nl {
             let past = &self.ring[(slot + nl - l) % nl];
-            for ((a, b), &bin) in now.iter().zip(past).zip(&self.spec.bins.bin_of) {
-                self.buf[bin as usize * nl + l] += a.re * b.re + a.im * b.im;
+            for ((a, b), &m) in now.iter().zip(past).zip(&spec.tracked) {
+                let bin = spec.bins.bin_of[m as usize] as usize;
+                self.buf[bin * nl + l] += a.re * b.re + a.im * b.im;
             }
         }
-        for (bin, &np) in self.spec.bins.packed.iter().enumerate() {
-            let norm = 1.0 / (np as f64 * self.spec.area);
-            for v in &mut self.buf[bin * nl..(bin + 1) * nl] {
-                *v *= norm;
-            }
+        for (bin, (&np, part)) in spec.bins.packed.iter().zip(&mut self.series.parts).enumerate() {
+            let norm = if spec.window[bin] > 0 { 1.0 / (np as f64 * spec.area) } else { f64::NAN };
+            let row = &mut self.buf[bin * nl..(bin + 1) * nl];
+            row.iter_mut().for_each(|v| *v *= norm);
+            part.push(row);
         }
-        self.series.push(&self.buf);
     }
-    fn finish(self: Box<Self>) -> BlockedSeries {
+    fn finish(self: Box<Self>) -> SeriesSet {
         let mut s = self.series;
         s.finish();
         s
@@ -134,23 +151,36 @@ impl ObserverSpec for CorrelationSpec {
         true
     }
     fn start(&self) -> Box<dyn Accumulator + '_> {
-        let modes = self.bins.bin_of.len();
         Box::new(CorrelationAcc {
             spec: self,
             series: self.empty(),
-            ring: vec![vec![Complex64::new(0.0, 0.0); modes]; self.lags()],
+            ring: vec![vec![Complex64::new(0.0, 0.0); self.tracked.len()]; self.lags()],
             seen: 0,
             buf: vec![0.0; self.bins.len() * self.lags()],
         })
     }
-    fn empty(&self) -> BlockedSeries {
-        BlockedSeries::new(self.bins.len() * self.lags(), self.block_len)
+    fn empty(&self) -> SeriesSet {
+        SeriesSet::new(self.lags(), &self.block_len, BLOCK_BUDGET)
     }
-    fn reduce(&self, series: &BlockedSeries) -> Section {
+    fn reduce(&self, series: &SeriesSet) -> Section {
         let nl = self.lags();
         let nb = self.bins.len();
-        let (c, c_err) = series.mean_err();
-        let (rate, rate_err) = series.jackknife(|m| (0..nb).map(|b| fit_rate(&m[b * nl..(b + 1) * nl], self.dt_lag, self.window[b])).collect());
+        let (mut c, mut c_err) = (Vec::with_capacity(nb * nl), Vec::with_capacity(nb * nl));
+        let (mut rate, mut rate_err) = (Vec::with_capacity(nb), Vec::with_capacity(nb));
+        for (b, part) in series.parts.iter().enumerate() {
+            let (m, e) = part.mean_err();
+            c.extend(m);
+            c_err.extend(e);
+            if self.window[b] == 0 {
+                rate.push(f64::NAN);
+                rate_err.push(f64::NAN);
+            } else {
+                let (r, e) = part.jackknife(|m| vec![fit_rate(m, self.dt_lag, self.window[b])]);
+                rate.push(r[0]);
+                rate_err.push(e[0]);
+            }
+        }
+        let (bmin, bmax) = series.block_range();
         let z: Vec<f64> = rate.iter().zip(&rate_err).zip(&self.rate_theory).map(|((r, e), t)| (r - t) / e).collect();
         let zc: Vec<f64> = c.iter().zip(&c_err).zip(&self.theory).map(|((m, e), t)| (m - t) / e).collect();
         let mut sec = self.theory();
@@ -159,23 +189,23 @@ impl ObserverSpec for CorrelationSpec {
         sec.datasets.push(("rate".into(), Data::F64(rate.clone())));
         sec.datasets.push(("rate_err".into(), Data::F64(rate_err.clone())));
         sec.datasets.push(("rate_z".into(), Data::F64(z.clone())));
-        sec.attrs.push(("blocks".into(), series.n_blocks() as f64));
-        sec.attrs.push(("block_len".into(), self.block_len as f64));
+        sec.datasets.push(("blocks".into(), Data::U64(series.parts.iter().map(|p| p.n_blocks() as u64).collect())));
+        sec.datasets.push(("block_len".into(), Data::U64(self.block_len.clone())));
         let (nz, chi2, rms) = z_stats(&z);
         let (nzc, chi2c, _) = z_stats(&zc);
         sec.attrs.push(("rate_chi2".into(), chi2));
         sec.attrs.push(("C_chi2".into(), chi2c));
         let mut r = format!(
-            "Relaxation C(q,t) = <{c}_q(t) {c}_q*(0)>/A, lags 0..{} x {:.4e} ({}; {} time origins in {} blocks)\n",
+            "Relaxation C(q,t) = <{c}_q(t) {c}_q*(0)>/A, lags 0..{} x {:.4e} ({}; {} time origins, in {bmin} to {bmax} blocks per bin)\n",
             self.max_lag,
             self.dt_lag,
             self.bins_doc,
             series.n_samples(),
-            series.n_blocks(),
             c = self.component_name
         );
+        let resolved: Vec<usize> = (0..nb).filter(|&b| self.window[b] > 0).collect();
         r += &format!("{:>12} {:>12} {:>11} {:>12} {:>7} {:>5}\n", "q", "rate", "rate_err", "rate_theory", "z", "lags");
-        for i in rows_to_show(nb, 24) {
+        for i in rows_to_show(resolved.len(), 24).into_iter().map(|k| resolved[k]) {
             r += &format!(
                 "{:>12.5e} {:>12.5e} {:>11.3e} {:>12.5e} {:>7.2} {:>5}\n",
                 self.bins.q[i], rate[i], rate_err[i], self.rate_theory[i], z[i], self.window[i]
@@ -186,8 +216,18 @@ impl ObserverSpec for CorrelationSpec {
             chi2 / nz as f64,
             chi2c / nzc as f64
         );
-        if series.n_blocks() < 30 {
-            r += &format!("  warning: error bars rest on only {} blocks; run longer or more replicas\n", series.n_blocks());
+        if resolved.len() < nb {
+            let first = (0..nb).find(|&b| self.window[b] == 0).unwrap();
+            r += &format!(
+                "  {} of {nb} bins (from q = {:.4e} up) decay within one lag ({:.4e}) and are unresolved: observe more often for them\n",
+                nb - resolved.len(),
+                self.bins.q[first],
+                self.dt_lag
+            );
+        }
+        let bmin_resolved = resolved.iter().map(|&b| series.parts[b].n_blocks()).min().unwrap_or(0);
+        if bmin_resolved < 30 {
+            r += &format!("  warning: the slowest bins' error bars rest on only {bmin_resolved} blocks; run longer or more replicas\n");
         }
         sec.report = r;
         sec.z.push(("rate".into(), z));
@@ -207,23 +247,26 @@ impl ObserverSpec for CorrelationSpec {
         sec.string_attrs.push(("component".into(), self.component_name.clone()));
         sec.string_attrs.push((
             "rate_fit".into(),
-            "least-squares slope of ln C over lags 0..fit_lags, where theory C(t)/C(0) >= exp(-2); rate_theory is the same fit of C_theory".into(),
+            "least-squares slope of ln C over lags 0..fit_lags, the lags where theory C(t)/C(0) >= exp(-2); rate_theory is the same fit of C_theory; fit_lags = 0 (rate and C NaN, not measured) where theory falls below exp(-3) within one lag: unresolved, observe more often".into(),
         ));
         sec
     }
     fn memory_bytes(&self) -> usize {
-        self.lags() * self.bins.bin_of.len() * 16 + 2 * self.bins.len() * self.lags() * 8
+        self.lags() * self.tracked.len() * 16 + 2 * self.bins.len() * self.lags() * 8
     }
     fn describe(&self) -> String {
         format!(
-            "correlation of {}: every {} steps, lags 0..{} ({:.4e} apart), {} ({} bins), block length {} time origins",
+            "correlation of {}: every {} steps, lags 0..{} ({:.4e} apart), {} ({} bins, {} resolved, {} modes tracked), block lengths {} to {} time origins",
             self.component_name,
             self.every,
             self.max_lag,
             self.dt_lag,
             self.bins_doc,
             self.bins.len(),
-            self.block_len
+            self.window.iter().filter(|&&w| w > 0).count(),
+            self.tracked.len(),
+            self.block_len.iter().min().unwrap_or(&0),
+            self.block_len.iter().max().unwrap_or(&0)
         )
     }
 }

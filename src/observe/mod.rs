@@ -8,7 +8,7 @@ pub mod correlation;
 pub mod spectrum;
 
 use crate::integrate::Fields;
-pub use blocks::BlockedSeries;
+pub use blocks::{BlockedSeries, SeriesSet};
 
 /// A dataset's values.
 #[derive(Clone, Debug, PartialEq)]
@@ -46,7 +46,7 @@ impl Section {
 /// Per-replica accumulator.
 pub trait Accumulator: Send {
     fn observe(&mut self, x: &Fields);
-    fn finish(self: Box<Self>) -> BlockedSeries;
+    fn finish(self: Box<Self>) -> SeriesSet;
 }
 
 pub trait ObserverSpec: Send + Sync {
@@ -57,9 +57,9 @@ pub trait ObserverSpec: Send + Sync {
     /// being independent equilibrium draws.
     fn needs_dynamics(&self) -> bool;
     fn start(&self) -> Box<dyn Accumulator + '_>;
-    /// An empty series of the right shape, to merge replicas into.
-    fn empty(&self) -> BlockedSeries;
-    fn reduce(&self, series: &BlockedSeries) -> Section;
+    /// An empty series set of the right shape, to merge replicas into.
+    fn empty(&self) -> SeriesSet;
+    fn reduce(&self, series: &SeriesSet) -> Section;
     /// Theory curves alone (`flicker theory`).
     fn theory(&self) -> Section;
     /// Bytes one accumulator holds.
@@ -85,9 +85,10 @@ pub fn rows_to_show(n: usize, most: usize) -> Vec<usize> {
     v
 }
 
-/// Block length (in observations) so that a block spans many correlation times
-/// of the slowest observed quantity. `factor` is that quantity's per-observation
-/// correlation (|x|^2 of a mode decorrelates as the square of its amplitude factor).
+/// Block length (in observations) so that a block spans 20 correlation times of
+/// the slowest quantity in a bin. `factor` is that quantity's per-observation
+/// correlation (|x|^2 of a mode decorrelates as the square of its amplitude
+/// factor). At most `per_replica_cap` blocks per replica.
 pub fn block_len_for(factor: f64, n_obs: u64, per_replica_cap: u64) -> u64 {
     let tau = if factor <= 0.0 {
         0.0
@@ -101,6 +102,14 @@ pub fn block_len_for(factor: f64, n_obs: u64, per_replica_cap: u64) -> u64 {
     let len = if want.is_finite() { (want as u64).max(cap_len) } else { n_obs.max(1) };
     len.min(n_obs.max(1))
 }
+
+/// Per-bin worst (largest) per-observation amplitude factor of the member modes.
+pub fn bin_factors(bins: &crate::grid::Binning, factor_of_mode: &dyn Fn(usize) -> f64) -> Vec<f64> {
+    bins.members.iter().map(|mm| mm.iter().map(|&m| factor_of_mode(m as usize)).fold(0.0, f64::max)).collect()
+}
+
+/// Numbers all of one observer's stored blocks may hold (about 128 MiB).
+pub const BLOCK_BUDGET: usize = 16 << 20;
 
 /// Fit ln c(l) = a - rate * l * dt_lag over l = 0..=window by least squares,
 /// stopping at the first non-positive value. NaN if fewer than two points remain.

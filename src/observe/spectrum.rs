@@ -1,6 +1,6 @@
 //! Radially binned static spectrum S(q) = <|x_q|^2>/A of one component.
 
-use super::{block_len_for, rows_to_show, z_stats, Accumulator, BlockedSeries, Data, ObserverSpec, Section};
+use super::{bin_factors, block_len_for, rows_to_show, z_stats, Accumulator, Data, ObserverSpec, Section, SeriesSet, BLOCK_BUDGET};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::Fields;
 
@@ -11,14 +11,15 @@ pub struct SpectrumSpec {
     pub bins: Binning,
     pub area: f64,
     pub theory: Vec<f64>,
-    pub block_len: u64,
+    /// Block length per bin, in observations.
+    pub block_len: Vec<u64>,
     /// How the bins were made, for the file and the summary.
     pub bins_doc: String,
 }
 
 impl SpectrumSpec {
-    /// `theory(m)` is the closed-form spectrum of packed mode m; `factor` the
-    /// slowest per-observation amplitude factor; `n_obs` observations per replica.
+    /// `theory(m)` is the closed-form spectrum of packed mode m; `factor(m)` its
+    /// per-observation amplitude factor; `n_obs` observations per replica.
     pub fn new(
         component: usize,
         component_name: &str,
@@ -26,11 +27,12 @@ impl SpectrumSpec {
         bins: Binning,
         ms: &ModeSet,
         theory: impl Fn(usize) -> f64,
-        factor: f64,
+        factor: &dyn Fn(usize) -> f64,
         n_obs: u64,
         bins_doc: String,
     ) -> Self {
         let th = bins.average(theory);
+        let block_len = bin_factors(&bins, factor).iter().map(|f| block_len_for(f * f, n_obs, 256)).collect();
         SpectrumSpec {
             component,
             component_name: component_name.into(),
@@ -38,7 +40,7 @@ impl SpectrumSpec {
             bins,
             area: ms.area,
             theory: th,
-            block_len: block_len_for(factor * factor, n_obs, 256),
+            block_len,
             bins_doc,
         }
     }
@@ -46,7 +48,7 @@ impl SpectrumSpec {
 
 struct SpectrumAcc<'a> {
     spec: &'a SpectrumSpec,
-    series: BlockedSeries,
+    series: SeriesSet,
     buf: Vec<f64>,
 }
 
@@ -57,12 +59,11 @@ impl Accumulator for SpectrumAcc<'_> {
         for (z, &b) in f.iter().zip(&self.spec.bins.bin_of) {
             self.buf[b as usize] += z.norm_sqr();
         }
-        for (v, &np) in self.buf.iter_mut().zip(&self.spec.bins.packed) {
-            *v /= np as f64 * self.spec.area;
+        for ((v, &np), part) in self.buf.iter().zip(&self.spec.bins.packed).zip(&mut self.series.parts) {
+            part.push(&[v / (np as f64 * self.spec.area)]);
         }
-        self.series.push(&self.buf);
     }
-    fn finish(self: Box<Self>) -> BlockedSeries {
+    fn finish(self: Box<Self>) -> SeriesSet {
         let mut s = self.series;
         s.finish();
         s
@@ -82,28 +83,27 @@ impl ObserverSpec for SpectrumSpec {
     fn start(&self) -> Box<dyn Accumulator + '_> {
         Box::new(SpectrumAcc { spec: self, series: self.empty(), buf: vec![0.0; self.bins.len()] })
     }
-    fn empty(&self) -> BlockedSeries {
-        BlockedSeries::new(self.bins.len(), self.block_len)
+    fn empty(&self) -> SeriesSet {
+        SeriesSet::new(1, &self.block_len, BLOCK_BUDGET)
     }
-    fn reduce(&self, series: &BlockedSeries) -> Section {
-        let (s, err) = series.mean_err();
+    fn reduce(&self, series: &SeriesSet) -> Section {
+        let (s, err): (Vec<f64>, Vec<f64>) = series.parts.iter().map(|p| { let (m, e) = p.mean_err(); (m[0], e[0]) }).unzip();
+        let (bmin, bmax) = series.block_range();
         let z: Vec<f64> = s.iter().zip(&err).zip(&self.theory).map(|((m, e), t)| (m - t) / e).collect();
         let mut sec = self.theory();
         sec.datasets.push(("S".into(), Data::F64(s.clone())));
         sec.datasets.push(("S_err".into(), Data::F64(err.clone())));
         sec.datasets.push(("z".into(), Data::F64(z.clone())));
-        sec.attrs.push(("blocks".into(), series.n_blocks() as f64));
-        sec.attrs.push(("block_len".into(), self.block_len as f64));
+        sec.datasets.push(("blocks".into(), Data::U64(series.parts.iter().map(|p| p.n_blocks() as u64).collect())));
+        sec.datasets.push(("block_len".into(), Data::U64(self.block_len.clone())));
         sec.attrs.push(("samples_per_bin".into(), series.n_samples() as f64));
         let (nz, chi2, rms) = z_stats(&z);
         sec.attrs.push(("chi2".into(), chi2));
         sec.attrs.push(("z_rms".into(), rms));
         let mut r = format!(
-            "Static spectrum S(q) = <|{c}_q|^2>/A ({}; {} samples per bin in {} blocks of {} observations)\n",
+            "Static spectrum S(q) = <|{c}_q|^2>/A ({}; {} samples per bin, in {bmin} to {bmax} blocks per bin)\n",
             self.bins_doc,
             series.n_samples(),
-            series.n_blocks(),
-            self.block_len,
             c = self.component_name
         );
         r += &format!("{:>12} {:>6} {:>12} {:>11} {:>12} {:>7}\n", "q", "modes", "S", "S_err", "S_theory", "z");
@@ -117,8 +117,8 @@ impl ObserverSpec for SpectrumSpec {
             r += &format!("  ({} of {} bins shown; all in the HDF5 file)\n", rows_to_show(s.len(), 24).len(), s.len());
         }
         r += &format!("  chi^2 = {chi2:.1} for {nz} bins (chi^2/bin = {:.3}), rms z = {rms:.3}\n", chi2 / nz as f64);
-        if series.n_blocks() < 30 {
-            r += &format!("  warning: error bars rest on only {} blocks; run longer or more replicas\n", series.n_blocks());
+        if bmin < 30 {
+            r += &format!("  warning: the slowest bins' error bars rest on only {bmin} blocks (20 correlation times each); run longer or more replicas\n");
         }
         sec.report = r;
         sec.z.push(("S".into(), z));
@@ -138,12 +138,13 @@ impl ObserverSpec for SpectrumSpec {
     }
     fn describe(&self) -> String {
         format!(
-            "spectrum of {}: every {} steps, {} ({} bins), block length {} observations",
+            "spectrum of {}: every {} steps, {} ({} bins), block lengths {} to {} observations",
             self.component_name,
             self.every,
             self.bins_doc,
             self.bins.len(),
-            self.block_len
+            self.block_len.iter().min().unwrap_or(&0),
+            self.block_len.iter().max().unwrap_or(&0)
         )
     }
 }
