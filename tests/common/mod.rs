@@ -1,0 +1,82 @@
+//! Helpers shared by the statistical tests: run a scene in-process and judge
+//! z-scores by chi-square.
+#![allow(dead_code)]
+
+use flicker::ensemble;
+use flicker::observe::Section;
+use flicker::plan::Plan;
+use flicker::scene::{self, Scene};
+use indicatif::ProgressBar;
+
+pub fn scene(text: &str, overrides: &[&str]) -> Scene {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    scene::parse(text, "test.toml", "test", &o).unwrap_or_else(|e| panic!("scene: {e}"))
+}
+
+pub fn plan(text: &str, overrides: &[&str]) -> Plan {
+    Plan::new(scene(text, overrides)).unwrap_or_else(|e| panic!("plan: {e}"))
+}
+
+pub fn run_plan(p: &Plan) -> Vec<Section> {
+    ensemble::run(p, 0..p.scene.run.replicas, &ProgressBar::hidden()).unwrap_or_else(|e| panic!("run: {e}")).sections
+}
+
+pub fn run(text: &str, overrides: &[&str]) -> Vec<Section> {
+    run_plan(&plan(text, overrides))
+}
+
+pub fn section<'a>(secs: &'a [Section], group: &str) -> &'a Section {
+    secs.iter().find(|s| s.group == group).unwrap_or_else(|| panic!("no section {group}"))
+}
+
+pub fn data<'a>(sec: &'a Section, name: &str) -> &'a [f64] {
+    sec.f64(name).unwrap_or_else(|| panic!("no dataset {name} in {}", sec.group))
+}
+
+/// z-scores of measured vs expected with errors, skipping non-finite entries.
+pub fn zscores(measured: &[f64], err: &[f64], expected: &[f64]) -> Vec<f64> {
+    measured.iter().zip(err).zip(expected).map(|((m, e), t)| (m - t) / e).filter(|z| z.is_finite()).collect()
+}
+
+/// Wilson–Hilferty normal deviate of a chi-square with k degrees of freedom.
+pub fn chi2_normal_deviate(chi2: f64, k: usize) -> f64 {
+    let k = k as f64;
+    let a = 2.0 / (9.0 * k);
+    ((chi2 / k).cbrt() - (1.0 - a)) / a.sqrt()
+}
+
+/// Statistics of a set of z-scores: (bins, chi2, rms, Wilson–Hilferty deviate).
+pub fn chi2(z: &[f64]) -> (usize, f64, f64, f64) {
+    let k = z.len();
+    let c: f64 = z.iter().map(|x| x * x).sum();
+    (k, c, (c / k as f64).sqrt(), chi2_normal_deviate(c, k))
+}
+
+/// Whether the z-scores are consistent with a chi-square of their count at the
+/// 4-sigma level (two-sided p ~ 6e-5: fixed seeds make a false alarm a one-off
+/// event, not a flake).
+pub fn consistent(z: &[f64]) -> bool {
+    let (k, _, _, d) = chi2(z);
+    k >= 3 && d.abs() < 4.0
+}
+
+pub fn assert_consistent(z: &[f64], label: &str) {
+    let (k, c, rms, d) = chi2(z);
+    eprintln!("{label}: {k} bins, chi2 = {c:.1}, rms z = {rms:.3}, WH deviate = {d:.2}");
+    assert!(k >= 3, "{label}: only {k} finite z-scores");
+    assert!(d.abs() < 4.0, "{label}: chi2 = {c:.1} for {k} bins is inconsistent with theory (deviate {d:.2})");
+}
+
+pub fn assert_inconsistent(z: &[f64], label: &str) {
+    let (k, c, rms, d) = chi2(z);
+    eprintln!("{label} (must fail): {k} bins, chi2 = {c:.1}, rms z = {rms:.3}, WH deviate = {d:.2}");
+    assert!(d > 4.0, "{label}: a deliberate error went undetected (chi2 = {c:.1} for {k} bins)");
+}
+
+/// A small Helfrich scene; `dynamics` is the [dynamics] body, `observe` the
+/// observer tables.
+pub fn helfrich(n: usize, length: f64, kappa: f64, tension: f64, dynamics: &str, run: &str, observe: &str) -> String {
+    format!(
+        "[membrane]\nmodel = \"elastic-surface\"\nkappa = {kappa:e}\ntension = {tension:e}\n\n[box]\nn = {n}\nlength = {length:e}\n\n[dynamics]\n{dynamics}\n\n[run]\n{run}\n\n{observe}\n"
+    )
+}
