@@ -35,7 +35,7 @@ pub enum Command {
     Run {
         #[command(flatten)]
         scene: SceneArgs,
-        /// Output file (default results/<scene name>.h5).
+        /// Output file (default results/<scene name>.h5); the figure goes beside it as .svg.
         #[arg(long)]
         out: Option<PathBuf>,
         /// No progress bar and no summary table.
@@ -139,6 +139,9 @@ fn run(a: &SceneArgs, out: Option<PathBuf>, quiet: bool, force: bool) -> Result<
     let mut m = meta(&plan, reps);
     m.numbers.push(("wall_seconds".into(), outcome.wall_seconds));
     h5::write(&path, &m, &outcome.sections, force)?;
+    let svg = path.with_extension("svg");
+    let title = format!("{} ({}, {} kinetics, {})", plan.scene.name, plan.model.name(), plan.scene.dynamics.kinetics.name(), plan.integrator.name());
+    crate::io::write_text(&svg, &crate::plot::figure(&outcome.sections, &title))?;
     if quiet {
         println!("{}", path.display());
     } else {

@@ -16,6 +16,7 @@ pub mod model;
 pub mod noise;
 pub mod observe;
 pub mod plan;
+pub mod plot;
 pub mod report;
 pub mod scene;
 

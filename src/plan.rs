@@ -210,6 +210,8 @@ impl Plan {
             let n_obs = scene.run.steps / cs.every;
             let m = model.as_ref();
             let th = |k: usize, t: f64| m.correlation_theory(c, ms.q[k], t, &kinetics);
+            // The height is in block 0 of every model.
+            let rate = |k: usize| m.rates_theory(0, ms.q[k], &kinetics)[0];
             observers.push(Box::new(CorrelationSpec::new(
                 c,
                 cname,
@@ -219,6 +221,7 @@ impl Plan {
                 bins,
                 &ms,
                 th,
+                rate,
                 &factor_for(cs.every),
                 n_obs,
                 bins_doc(cs.bins, &ms),

@@ -29,7 +29,7 @@ pub fn summary(plan: &Plan, out: &Outcome, path: &str) -> String {
         r += "\n";
     }
     r += &format!(
-        "z = (measured - theory)/error; |z| <~ 2 in most bins and chi^2/bin ~ 1 mean agreement.\n{:.3e} mode-updates in {:.2} s ({:.3e} per second). Wrote {path}\n",
+        "z = (measured - theory)/error; |z| <~ 2 in most bins and chi^2/bin ~ 1 mean agreement.\n{:.3e} mode-updates in {:.2} s ({:.3e} per second). Wrote {path} and the figure beside it (.svg)\n",
         out.mode_updates as f64,
         out.wall_seconds,
         out.mode_updates as f64 / out.wall_seconds.max(1e-9)

@@ -57,3 +57,10 @@ pub fn now_iso8601() -> String {
     let y = yoe + era * 400 + i64::from(m <= 2);
     format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
 }
+
+/// Write a text file atomically (temporary name, fsync, rename).
+pub fn write_text(path: &Path, text: &str) -> Result<()> {
+    let tmp = temp_path(path);
+    std::fs::write(&tmp, text).map_err(|e| Error::runtime(format!("{}: {e}", path.display())))?;
+    commit(&tmp, path)
+}

@@ -28,7 +28,8 @@ pub struct CorrelationSpec {
 }
 
 impl CorrelationSpec {
-    /// `theory(m, t)` is the closed-form C of packed mode m at time t.
+    /// `theory(m, t)` is the closed-form C of packed mode m at time t and
+    /// `mode_rate(m)` its slowest relaxation rate (reported for unresolved bins).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         component: usize,
@@ -39,6 +40,7 @@ impl CorrelationSpec {
         bins: Binning,
         ms: &ModeSet,
         theory: impl Fn(usize, f64) -> f64,
+        mode_rate: impl Fn(usize) -> f64,
         factor: &dyn Fn(usize) -> f64,
         n_obs: u64,
         bins_doc: String,
@@ -63,8 +65,9 @@ impl CorrelationSpec {
                 row.iter().rposition(|&v| v >= (-2.0f64).exp() * row[0]).unwrap_or(0).max(1)
             })
             .collect();
+        let closed_form = bins.average(mode_rate);
         let rate_theory = (0..bins.len())
-            .map(|b| if window[b] == 0 { f64::NAN } else { fit_rate(&th[b * nl..(b + 1) * nl], dt_lag, window[b]) })
+            .map(|b| if window[b] == 0 { closed_form[b] } else { fit_rate(&th[b * nl..(b + 1) * nl], dt_lag, window[b]) })
             .collect();
         // A block must span many correlation times and many lag windows.
         let samples = n_obs.saturating_sub(max_lag as u64);
@@ -247,7 +250,7 @@ impl ObserverSpec for CorrelationSpec {
         sec.string_attrs.push(("component".into(), self.component_name.clone()));
         sec.string_attrs.push((
             "rate_fit".into(),
-            "least-squares slope of ln C over lags 0..fit_lags, the lags where theory C(t)/C(0) >= exp(-2); rate_theory is the same fit of C_theory; fit_lags = 0 (rate and C NaN, not measured) where theory falls below exp(-3) within one lag: unresolved, observe more often".into(),
+            "least-squares slope of ln C over lags 0..fit_lags, the lags where theory C(t)/C(0) >= exp(-2); rate_theory is the same fit of C_theory; fit_lags = 0 (rate and C NaN, not measured; rate_theory the bin-averaged closed-form rate) where theory falls below exp(-3) within one lag: unresolved, observe more often".into(),
         ));
         sec
     }
