@@ -5,7 +5,6 @@
 //! range. Unknown keys are errors. Nothing downstream re-validates.
 
 use crate::error::{Error, Result};
-use std::cell::RefCell;
 use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 use toml::{Table, Value};
@@ -195,10 +194,60 @@ pub fn parse(text: &str, file: &str, name: &str, overrides: &[String]) -> Result
         set_paths.insert(key);
         let _ = value;
     }
-    let r = Reader { file, root: &root, lines: &lines, set: &set_paths, used: RefCell::new(BTreeSet::new()) };
-    let scene = read_scene(&r, name, overrides)?;
+    let r = Reader { file, root: &root, lines: &lines, set: &set_paths };
+    // Unknown keys first: a typo (`kapa`) is reported as itself, not as the key it hides.
     r.check_unknown()?;
-    Ok(scene)
+    read_scene(&r, name, overrides)
+}
+
+/// Every key a scene may contain, by dotted path. Tables are the prefixes.
+const SCHEMA: &[&str] = &[
+    "membrane.model",
+    "membrane.kappa",
+    "membrane.tension",
+    "membrane.kT",
+    "box.n",
+    "box.length",
+    "dynamics.kinetics",
+    "dynamics.viscosity",
+    "dynamics.friction",
+    "dynamics.integrator",
+    "dynamics.dt",
+    "dynamics.allow_unstable",
+    "run.steps",
+    "run.equilibration",
+    "run.replicas",
+    "run.seed",
+    "run.initial",
+    "observe.spectrum.every",
+    "observe.spectrum.bins",
+    "observe.correlation.every",
+    "observe.correlation.max_lag",
+    "observe.correlation.bins",
+];
+
+/// A key as it appears in a dotted path: bare if it can be, else quoted and
+/// escaped (so a message stays one line and `"a.b"` is not confused with `a.b`).
+fn seg(k: &str) -> String {
+    if !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+        k.to_string()
+    } else {
+        format!("{k:?}")
+    }
+}
+
+fn join(prefix: &str, k: &str) -> String {
+    if prefix.is_empty() { seg(k) } else { format!("{prefix}.{}", seg(k)) }
+}
+
+/// One line, at most `max` characters, for echoing user text in a message.
+fn one_line(s: &str, max: usize) -> String {
+    let flat: String = s.chars().map(|c| if c.is_control() { ' ' } else { c }).collect();
+    if flat.chars().count() > max {
+        format!("{}...", flat.chars().take(max).collect::<String>())
+    } else {
+        flat
+    }
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
@@ -207,7 +256,7 @@ fn line_of(text: &str, offset: usize) -> usize {
 
 fn collect_lines(text: &str, t: &toml::de::DeTable, prefix: &str, out: &mut HashMap<String, usize>) {
     for (k, v) in t.iter() {
-        let path = if prefix.is_empty() { k.get_ref().to_string() } else { format!("{prefix}.{}", k.get_ref()) };
+        let path = join(prefix, k.get_ref());
         out.insert(path.clone(), line_of(text, k.span().start));
         if let toml::de::DeValue::Table(sub) = v.get_ref() {
             collect_lines(text, sub, &path, out);
@@ -219,18 +268,18 @@ fn collect_lines(text: &str, t: &toml::de::DeTable, prefix: &str, out: &mut Hash
 /// fails it is taken as a string (so `--set dynamics.integrator=heun` works).
 fn apply_override(root: &mut Table, o: &str, file: &str) -> Result<(String, Value)> {
     let Some((key, raw)) = o.split_once('=') else {
-        return Err(Error::input(format!("--set {o}: expected KEY=VALUE, e.g. --set membrane.kappa=12.5")));
+        return Err(Error::input(format!("--set {}: expected KEY=VALUE, e.g. --set membrane.kappa=12.5", one_line(o, 80))));
     };
-    let key = key.trim().to_string();
-    if key.is_empty() || key.split('.').any(|p| p.is_empty()) {
-        return Err(Error::input(format!("--set {o}: empty key")));
+    let parts: Vec<&str> = key.trim().split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(Error::input(format!("--set {}: empty key", one_line(o, 80))));
     }
+    let key = parts.iter().map(|p| seg(p)).collect::<Vec<_>>().join(".");
     let raw = raw.trim();
     let value = match toml::from_str::<Table>(&format!("v = {raw}")) {
-        Ok(mut t) => t.remove("v").unwrap(),
-        Err(_) => Value::String(raw.to_string()),
+        Ok(mut t) if t.len() == 1 => t.remove("v").unwrap_or_else(|| Value::String(raw.to_string())),
+        _ => Value::String(raw.to_string()),
     };
-    let parts: Vec<&str> = key.split('.').collect();
     let mut t = &mut *root;
     for (i, p) in parts[..parts.len() - 1].iter().enumerate() {
         let entry = t.entry(p.to_string()).or_insert_with(|| Value::Table(Table::new()));
@@ -239,7 +288,7 @@ fn apply_override(root: &mut Table, o: &str, file: &str) -> Result<(String, Valu
             _ => {
                 return Err(Error::input(format!(
                     "{file}: --set {key}: {} is not a table",
-                    parts[..=i].join(".")
+                    parts[..=i].iter().map(|p| seg(p)).collect::<Vec<_>>().join(".")
                 )));
             }
         }
@@ -289,7 +338,6 @@ struct Reader<'a> {
     root: &'a Table,
     lines: &'a HashMap<String, usize>,
     set: &'a BTreeSet<String>,
-    used: RefCell<BTreeSet<String>>,
 }
 
 impl Reader<'_> {
@@ -301,10 +349,12 @@ impl Reader<'_> {
         Some(cur)
     }
 
-    /// "file:line" for a key, or "file (--set)" for an override.
+    /// "file:line" for a key, or "file (--set KEY)" for an override of the key,
+    /// of a table holding it, or of a key inside it.
     fn at(&self, path: &str) -> String {
-        if self.set.contains(path) {
-            format!("{} (--set {path})", self.file)
+        let within = |a: &str, b: &str| a == b || a.strip_prefix(b).is_some_and(|r| r.starts_with('.'));
+        if let Some(s) = self.set.iter().find(|s| within(path, s) || within(s, path)) {
+            format!("{} (--set {s})", self.file)
         } else if let Some(l) = self.lines.get(path) {
             format!("{}:{l}", self.file)
         } else {
@@ -313,7 +363,7 @@ impl Reader<'_> {
     }
 
     fn get(&self, path: &str) -> Option<&Value> {
-        self.used.borrow_mut().insert(path.to_string());
+        debug_assert!(SCHEMA.contains(&path), "{path} is read but missing from SCHEMA");
         self.lookup(path)
     }
 
@@ -386,10 +436,7 @@ impl Reader<'_> {
     fn has_table(&self, path: &str) -> Result<bool> {
         match self.lookup(path) {
             None => Ok(false),
-            Some(Value::Table(_)) => {
-                self.used.borrow_mut().insert(path.to_string());
-                Ok(true)
-            }
+            Some(Value::Table(_)) => Ok(true),
             Some(v) => Err(self.bad(path, v, "a table")),
         }
     }
@@ -404,44 +451,53 @@ impl Reader<'_> {
         }
     }
 
-    /// Every key in the file must have been read by the schema.
+    /// Every key in the file must be in [`SCHEMA`] (types and ranges are checked later).
+    /// Reports the unknown key that comes first in the file.
     fn check_unknown(&self) -> Result<()> {
-        let used = self.used.borrow();
+        let is_table = |p: &str| SCHEMA.iter().any(|s| s.strip_prefix(p).is_some_and(|r| r.starts_with('.')));
+        let mut unknown: Vec<(String, String)> = Vec::new();
         let mut stack: Vec<(String, &Table)> = vec![(String::new(), self.root)];
         while let Some((prefix, t)) = stack.pop() {
-            let mut keys: Vec<_> = t.iter().collect();
-            keys.sort_by(|a, b| a.0.cmp(b.0));
-            for (k, v) in keys {
-                let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                if !used.contains(&path) {
-                    let siblings: Vec<String> = used
-                        .iter()
-                        .filter_map(|u| {
-                            let rest = if prefix.is_empty() { Some(u.as_str()) } else { u.strip_prefix(&format!("{prefix}.")) };
-                            rest.filter(|r| !r.contains('.')).map(|r| r.to_string())
-                        })
-                        .collect();
-                    let table = if prefix.is_empty() { "the top level".to_string() } else { format!("[{prefix}]") };
-                    return Err(Error::input(format!(
-                        "{}: unknown key {path} (known in {table}: {})",
-                        self.at(&path),
-                        siblings.join(", ")
-                    )));
-                }
-                if let Value::Table(sub) = v {
-                    stack.push((path, sub));
+            for (k, v) in t.iter() {
+                let path = join(&prefix, k);
+                if is_table(&path) {
+                    if let Value::Table(sub) = v {
+                        stack.push((path, sub));
+                    }
+                } else if !SCHEMA.contains(&path.as_str()) {
+                    unknown.push((path, prefix.clone()));
                 }
             }
         }
-        Ok(())
+        // First in the file; overrides (no line) last, then by name.
+        let Some((path, parent)) = unknown.into_iter().min_by_key(|(p, _)| (self.lines.get(p).copied().unwrap_or(usize::MAX), p.clone())) else {
+            return Ok(());
+        };
+        let (prefix, table) =
+            if parent.is_empty() { (String::new(), "the top level".to_string()) } else { (format!("{parent}."), format!("[{parent}]")) };
+        let mut known: Vec<&str> = SCHEMA
+            .iter()
+            .filter_map(|s| s.strip_prefix(prefix.as_str()))
+            .map(|r| r.split('.').next().unwrap_or(r))
+            .collect();
+        known.sort_unstable();
+        known.dedup();
+        Err(Error::input(format!(
+            "{}: unknown key {} (known in {table}: {})",
+            self.at(&path),
+            one_line(&path, 80),
+            known.join(", ")
+        )))
     }
 }
 
+/// A value as echoed in a message: one line, short, floats with their point
+/// (`8.0`, not `8`) and in exponent form when large (`1e200`).
 fn show(v: &Value) -> String {
     match v {
-        Value::String(s) => format!("\"{s}\""),
-        Value::Float(x) => format!("{x}"),
-        other => other.to_string(),
+        Value::String(s) => format!("{:?}", one_line(s, 60)),
+        Value::Float(x) => format!("{x:?}"),
+        other => one_line(&other.to_string(), 60),
     }
 }
 
@@ -533,8 +589,8 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     };
     let correlation = if r.has_table("observe.correlation")? {
         let every = r.u64("observe.correlation.every", Some(1), 1, steps, "")?;
-        let max_lag = r.u64("observe.correlation.max_lag", None, 1, 1_000_000, "number of lags (in observations)")?;
-        if (max_lag + 1) * every > steps {
+        let max_lag = r.u64("observe.correlation.max_lag", None, 1, 1_000_000, "number of lags, in observations")?;
+        if max_lag.saturating_add(1).saturating_mul(every) > steps {
             let v = r.lookup("observe.correlation.max_lag").unwrap();
             return Err(r.bad(
                 "observe.correlation.max_lag",
