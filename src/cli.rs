@@ -128,7 +128,8 @@ fn run(a: &SceneArgs, out: Option<PathBuf>, quiet: bool, force: bool) -> Result<
         return Err(Error::input(format!("{}: output exists; pass --force to overwrite or --out to choose another file", path.display())));
     }
     let reps = 0..plan.scene.run.replicas;
-    let total = plan.scene.run.steps * plan.scene.run.replicas;
+    crate::io::probe_writable(&path)?;
+    let total = plan.scene.run.steps.saturating_mul(plan.scene.run.replicas);
     let pb = if quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr()) };
     pb.set_style(
         ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} replica-steps ({eta} left)")
@@ -153,6 +154,10 @@ fn run(a: &SceneArgs, out: Option<PathBuf>, quiet: bool, force: bool) -> Result<
 fn theory(a: &SceneArgs, out: Option<PathBuf>, force: bool) -> Result<()> {
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, "-theory"));
+    if path.exists() && !force {
+        return Err(Error::input(format!("{}: output exists; pass --force to overwrite or --out to choose another file", path.display())));
+    }
+    crate::io::probe_writable(&path)?;
     let sections: Vec<_> = plan.observers.iter().map(|o| o.theory()).collect();
     let reps = 0..plan.scene.run.replicas;
     h5::write(&path, &meta(&plan, reps), &sections, force)?;

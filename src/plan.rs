@@ -92,7 +92,7 @@ impl Plan {
     pub fn new(scene: Scene) -> Result<Plan> {
         let model = model::from_scene(&scene);
         let kinetics = Kinetics::from_scene(&scene.dynamics);
-        let ms = ModeSet::new(scene.box_.n, scene.box_.length);
+        // Memory first: nothing large is allocated before the scene is known to fit.
         let mem = memory_estimate(&scene, model.components().len(), rayon::current_num_threads());
         let avail = available_memory();
         if mem as f64 > 0.8 * avail as f64 {
@@ -104,7 +104,13 @@ impl Plan {
                 avail as f64 / 2f64.powi(30)
             )));
         }
-        let ops = block_ops(model.as_ref(), &kinetics, &ms).map_err(|e| Error::input(format!("{}: {e}", scene.file)))?;
+        let ms = ModeSet::new(scene.box_.n, scene.box_.length);
+        let ops = block_ops(model.as_ref(), &kinetics, &ms).map_err(|e| {
+            Error::input(format!(
+                "{}: {e}: membrane.kappa, membrane.tension, box.length and dynamics.viscosity/friction together leave floating-point range",
+                scene.file
+            ))
+        })?;
         let kt = model.kt();
         let dt = scene.dynamics.dt;
         let (mut slowest, mut stiffest) = ((f64::INFINITY, 0), (0.0, 0));
@@ -234,15 +240,29 @@ impl Plan {
         Schedule::new(self.observers.iter().map(|o| o.every()).collect(), self.scene.run.steps)
     }
 
+    /// Number of observation times: multiples of any observer's `every` in
+    /// 1..=steps, by inclusion–exclusion (no walk over the schedule).
+    pub fn n_observation_times(&self) -> u64 {
+        let everys: Vec<u64> = self.observers.iter().map(|o| o.every()).collect();
+        let steps = self.scene.run.steps;
+        let mut total: i128 = 0;
+        for subset in 1u32..(1 << everys.len()) {
+            let l = everys.iter().enumerate().filter(|(i, _)| subset & (1 << i) != 0).fold(1u64, |l, (_, &e)| lcm_capped(l, e, u64::MAX));
+            let sign = if subset.count_ones() % 2 == 1 { 1 } else { -1 };
+            total += sign * (steps / l) as i128;
+        }
+        total.max(0) as u64
+    }
+
     /// Complex-mode updates one replica performs (the benchmark's unit).
     pub fn mode_updates_per_replica(&self) -> u64 {
         let comps = self.model.components().len() as u64;
         let m = self.modes.len() as u64;
         let updates = match self.stepping {
-            Stepping::Independent | Stepping::Jump => self.schedule().count() as u64 + u64::from(self.scene.run.equilibration > 0),
-            Stepping::EveryDt => self.scene.run.steps + self.scene.run.equilibration,
+            Stepping::Independent | Stepping::Jump => self.n_observation_times() + u64::from(self.scene.run.equilibration > 0),
+            Stepping::EveryDt => self.scene.run.steps.saturating_add(self.scene.run.equilibration),
         };
-        comps * m * updates
+        comps.saturating_mul(m).saturating_mul(updates)
     }
 
     /// The plan, as `flicker check` prints it.
@@ -341,7 +361,7 @@ fn lcm_capped(a: u64, b: u64, cap: u64) -> u64 {
     fn gcd(a: u64, b: u64) -> u64 {
         if b == 0 { a } else { gcd(b, a % b) }
     }
-    (a / gcd(a, b)).saturating_mul(b).min(cap)
+    (a / gcd(a, b).max(1)).saturating_mul(b).min(cap)
 }
 
 /// Bytes a run needs: per-mode operators and coefficient tables, and per replica

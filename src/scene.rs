@@ -501,6 +501,9 @@ fn show(v: &Value) -> String {
     }
 }
 
+/// Most steps a run may ask for (about a month at 1e9 steps per second).
+pub const MAX_STEPS: u64 = 1_000_000_000_000_000;
+
 /// Largest grid side accepted before the memory check even starts.
 pub const MAX_N: u64 = 1 << 16;
 
@@ -570,8 +573,8 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     let allow_unstable = r.bool("dynamics.allow_unstable", false)?;
     let dynamics = Dynamics { kinetics, viscosity, friction, integrator, dt, allow_unstable };
 
-    let steps = r.u64("run.steps", None, 1, u64::MAX / 4, "number of time steps")?;
-    let equilibration = r.u64("run.equilibration", Some(0), 0, u64::MAX / 4, "")?;
+    let steps = r.u64("run.steps", None, 1, MAX_STEPS, "number of time steps")?;
+    let equilibration = r.u64("run.equilibration", Some(0), 0, MAX_STEPS, "")?;
     let replicas = r.u64("run.replicas", Some(1), 1, 10_000_000, "")?;
     let seed = r.u64("run.seed", Some(1), 0, i64::MAX as u64, "")?;
     let initial = match r.choice("run.initial", &["equilibrium", "flat"], Some("equilibrium"), "start state")? {

@@ -97,6 +97,7 @@ const CASES: &[(&str, &str, &str)] = &[
     ("every_beyond_steps.toml", "observe.spectrum.every = 1000", "[1, 100]"),
     ("max_lag_too_large.toml", "observe.correlation.max_lag = 10", "run.steps/every - 1 = 9"),
     ("max_lag_overflow.toml", "observe.correlation.max_lag", "run.steps/every - 1 = 0"),
+    ("steps_too_many.toml", "run.steps", "[1, 1000000000000000]"),
     ("bins_zero.toml", "observe.spectrum.bins = 0", "[1, 100000]"),
     ("bins_string.toml", "observe.spectrum.bins = \"foo\"", "\"distinct\""),
     // missing keys and inconsistent combinations
@@ -225,7 +226,7 @@ fn bad_scenes_exit_2_with_one_line() {
 /// Needs the memory check in `Plan::new` to run before the mode set is built
 /// (today `ModeSet::new(60000, ..)` allocates tens of GiB first and aborts).
 #[test]
-#[ignore = "src/plan.rs builds the ModeSet before its memory check"]
+
 fn memory_refusal() {
     let dir = temp_dir("memory");
     let p = bad_scene_problems(MEMORY_CASE, &dir);

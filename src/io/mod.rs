@@ -26,6 +26,20 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
     Ok(())
 }
 
+/// Fail before a long run, not after it, if the output's folder cannot be
+/// created or written: creates the folder and a temporary file, then removes it.
+pub fn probe_writable(path: &Path) -> Result<()> {
+    if let Some(dir) = path.parent() {
+        if !dir.as_os_str().is_empty() {
+            std::fs::create_dir_all(dir).map_err(|e| Error::runtime(format!("{}: cannot create the output folder: {e}", dir.display())))?;
+        }
+    }
+    let tmp = temp_path(path);
+    std::fs::write(&tmp, b"").map_err(|e| Error::runtime(format!("{}: cannot write the output: {e}", path.display())))?;
+    let _ = std::fs::remove_file(&tmp);
+    Ok(())
+}
+
 /// fsync a file and rename it into place.
 pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
     let io = |e: std::io::Error| Error::runtime(format!("{}: {e}", path.display()));
