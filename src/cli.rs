@@ -11,7 +11,11 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::path::{Path, PathBuf};
 
 #[derive(Parser, Debug)]
-#[command(name = "flicker", version, about = "Fourier-space Langevin simulation of membrane fluctuations")]
+#[command(
+    name = "flicker",
+    version,
+    about = "Fourier-space Langevin simulation of membrane fluctuations"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -65,13 +69,20 @@ pub enum Command {
 /// Run the parsed command; errors carry their exit code.
 pub fn execute(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Run { scene, out, quiet, force } => with_pool(scene.threads, || run(&scene, out, quiet, force)),
+        Command::Run {
+            scene,
+            out,
+            quiet,
+            force,
+        } => with_pool(scene.threads, || run(&scene, out, quiet, force)),
         Command::Check { scene } => with_pool(scene.threads, || {
             let plan = load_plan(&scene)?;
             print!("{}", plan.describe(rayon::current_num_threads()));
             Ok(())
         }),
-        Command::Theory { scene, out, force } => with_pool(scene.threads, || theory(&scene, out, force)),
+        Command::Theory { scene, out, force } => {
+            with_pool(scene.threads, || theory(&scene, out, force))
+        }
     }
 }
 
@@ -83,7 +94,9 @@ fn with_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> Result<T> + Se
     if let Some(t) = threads {
         b = b.num_threads(t);
     }
-    let pool = b.build().map_err(|e| Error::runtime(format!("cannot start threads: {e}")))?;
+    let pool = b
+        .build()
+        .map_err(|e| Error::runtime(format!("cannot start threads: {e}")))?;
     pool.install(f)
 }
 
@@ -110,7 +123,10 @@ pub fn meta(plan: &Plan, replicas: std::ops::Range<u64>) -> Meta {
             ("stepping".into(), plan.stepping.describe().into()),
             ("overrides".into(), s.overrides.join("\n")),
         ],
-        numbers: vec![("dt".into(), s.dynamics.dt), ("box_length".into(), s.box_.length)],
+        numbers: vec![
+            ("dt".into(), s.dynamics.dt),
+            ("box_length".into(), s.box_.length),
+        ],
         integers: vec![
             ("seed".into(), s.run.seed),
             ("replicas".into(), replicas.end - replicas.start),
@@ -125,28 +141,47 @@ fn run(a: &SceneArgs, out: Option<PathBuf>, quiet: bool, force: bool) -> Result<
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, ""));
     if path.exists() && !force {
-        return Err(Error::input(format!("{}: output exists; pass --force to overwrite or --out to choose another file", path.display())));
+        return Err(Error::input(format!(
+            "{}: output exists; pass --force to overwrite or --out to choose another file",
+            path.display()
+        )));
     }
     let reps = 0..plan.scene.run.replicas;
     crate::io::probe_writable(&path)?;
     let total = plan.scene.run.steps.saturating_mul(plan.scene.run.replicas);
-    let pb = if quiet { ProgressBar::hidden() } else { ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr()) };
+    let pb = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
+    };
     pb.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} replica-steps ({eta} left)")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_bar} {pos}/{len} replica-steps ({eta} left)",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     let outcome = ensemble::run(&plan, reps.clone(), &pb)?;
     pb.finish_and_clear();
     let mut m = meta(&plan, reps);
-    m.numbers.push(("wall_seconds".into(), outcome.wall_seconds));
+    m.numbers
+        .push(("wall_seconds".into(), outcome.wall_seconds));
     h5::write(&path, &m, &outcome.sections, force)?;
     let svg = path.with_extension("svg");
-    let title = format!("{} ({}, {} kinetics, {})", plan.scene.name, plan.model.name(), plan.scene.dynamics.kinetics.name(), plan.integrator.name());
+    let title = format!(
+        "{} ({}, {} kinetics, {})",
+        plan.scene.name,
+        plan.model.name(),
+        plan.scene.dynamics.kinetics.name(),
+        plan.integrator.name()
+    );
     crate::io::write_text(&svg, &crate::plot::figure(&outcome.sections, &title))?;
     if quiet {
         println!("{}", path.display());
     } else {
-        print!("{}", report::summary(&plan, &outcome, &path.display().to_string()));
+        print!(
+            "{}",
+            report::summary(&plan, &outcome, &path.display().to_string())
+        );
     }
     Ok(())
 }
@@ -155,12 +190,18 @@ fn theory(a: &SceneArgs, out: Option<PathBuf>, force: bool) -> Result<()> {
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, "-theory"));
     if path.exists() && !force {
-        return Err(Error::input(format!("{}: output exists; pass --force to overwrite or --out to choose another file", path.display())));
+        return Err(Error::input(format!(
+            "{}: output exists; pass --force to overwrite or --out to choose another file",
+            path.display()
+        )));
     }
     crate::io::probe_writable(&path)?;
     let sections: Vec<_> = plan.observers.iter().map(|o| o.theory()).collect();
     let reps = 0..plan.scene.run.replicas;
     h5::write(&path, &meta(&plan, reps), &sections, force)?;
-    print!("{}", report::theory_table(&plan, &sections, &path.display().to_string()));
+    print!(
+        "{}",
+        report::theory_table(&plan, &sections, &path.display().to_string())
+    );
     Ok(())
 }

@@ -23,8 +23,11 @@ pub struct Outcome {
 /// Run replicas `range` of the plan's ensemble.
 pub fn run(plan: &Plan, range: Range<u64>, progress: &ProgressBar) -> Result<Outcome> {
     let start = std::time::Instant::now();
-    let per_replica: Vec<Result<Vec<SeriesSet>>> =
-        range.clone().into_par_iter().map(|r| run_replica(plan, r, progress)).collect();
+    let per_replica: Vec<Result<Vec<SeriesSet>>> = range
+        .clone()
+        .into_par_iter()
+        .map(|r| run_replica(plan, r, progress))
+        .collect();
     let mut merged: Vec<SeriesSet> = plan.observers.iter().map(|o| o.empty()).collect();
     for res in per_replica {
         let series = res?;
@@ -32,7 +35,12 @@ pub fn run(plan: &Plan, range: Range<u64>, progress: &ProgressBar) -> Result<Out
             m.merge(s);
         }
     }
-    let sections = plan.observers.iter().zip(&merged).map(|(o, s)| o.reduce(s)).collect();
+    let sections = plan
+        .observers
+        .iter()
+        .zip(&merged)
+        .map(|(o, s)| o.reduce(s))
+        .collect();
     let n = range.end - range.start;
     Ok(Outcome {
         series: merged,
@@ -54,13 +62,18 @@ pub fn run_replica(plan: &Plan, replica: u64, progress: &ProgressBar) -> Result<
         plan.equilibrium.apply(&mut x, ms.n_complex, &mut noise);
     }
     if s.run.equilibration > 0 && !independent {
-        plan.integrator.advance(&mut x, Gap::Steps(s.run.equilibration), &mut noise);
+        plan.integrator
+            .advance(&mut x, Gap::Steps(s.run.equilibration), &mut noise);
         check_finite(plan, &x, replica, s.run.equilibration, "equilibration")?;
     }
     let mut accs: Vec<_> = plan.observers.iter().map(|o| o.start()).collect();
     let mut prev = 0;
     for (t, mask) in plan.schedule() {
-        let gap = if independent { Gap::Independent } else { Gap::Steps(t - prev) };
+        let gap = if independent {
+            Gap::Independent
+        } else {
+            Gap::Steps(t - prev)
+        };
         plan.integrator.advance(&mut x, gap, &mut noise);
         check_finite(plan, &x, replica, t, "run")?;
         for (i, a) in accs.iter_mut().enumerate() {
@@ -80,14 +93,22 @@ fn check_finite(plan: &Plan, x: &Fields, replica: u64, step: u64, phase: &str) -
         return Ok(());
     }
     let ms = &plan.modes;
-    let bad = x
-        .c
-        .iter()
-        .enumerate()
-        .find_map(|(c, f)| f.iter().position(|z| !(z.re.is_finite() && z.im.is_finite())).map(|m| (c, m)))
-        .unwrap();
+    let bad =
+        x.c.iter()
+            .enumerate()
+            .find_map(|(c, f)| {
+                f.iter()
+                    .position(|z| !(z.re.is_finite() && z.im.is_finite()))
+                    .map(|m| (c, m))
+            })
+            .unwrap();
     let (c, m) = bad;
-    let rate = plan.ops.iter().flat_map(|o| o.rates.iter()).cloned().fold(0.0, f64::max);
+    let rate = plan
+        .ops
+        .iter()
+        .flat_map(|o| o.rates.iter())
+        .cloned()
+        .fold(0.0, f64::max);
     Err(Error::runtime(format!(
         "replica {replica}: field {} blew up (non-finite) by step {step} of the {phase} at mode k = {:?} (|q| = {:.4e}); likely cause: rate*dt = {:.3e} of the stiffest mode is beyond the stability limit 2 of {}; no result file was written",
         plan.model.components()[c],

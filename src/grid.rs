@@ -63,7 +63,17 @@ impl ModeSet {
         let qx: Vec<f64> = k.iter().map(|&(kx, _)| kx as f64 * dq).collect();
         let qy: Vec<f64> = k.iter().map(|&(_, ky)| ky as f64 * dq).collect();
         let q = qx.iter().zip(&qy).map(|(a, b)| a.hypot(*b)).collect();
-        ModeSet { n, length, area: length * length, n_complex, k, qx, qy, q, rfft_index }
+        ModeSet {
+            n,
+            length,
+            area: length * length,
+            n_complex,
+            k,
+            qx,
+            qy,
+            q,
+            rfft_index,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -117,22 +127,39 @@ impl Binning {
             Bins::Distinct => (0..n).map(|m| ms.k2(m)).collect(),
             Bins::Shells(k) => {
                 let width = ms.q_corner() / k as f64;
-                (0..n).map(|m| (((ms.q[m] / width).ceil() as i64) - 1).clamp(0, k as i64 - 1)).collect()
+                (0..n)
+                    .map(|m| (((ms.q[m] / width).ceil() as i64) - 1).clamp(0, k as i64 - 1))
+                    .collect()
             }
         };
         let mut keys: Vec<i64> = raw.clone();
         keys.sort_unstable();
         keys.dedup();
-        let bin_of: Vec<u32> = raw.iter().map(|r| keys.binary_search(r).unwrap() as u32).collect();
+        let bin_of: Vec<u32> = raw
+            .iter()
+            .map(|r| keys.binary_search(r).unwrap() as u32)
+            .collect();
         let nb = keys.len();
         let mut members = vec![Vec::new(); nb];
         for (m, &b) in bin_of.iter().enumerate() {
             members[b as usize].push(m as u32);
         }
-        let q = members.iter().map(|mm| mm.iter().map(|&m| ms.q[m as usize]).sum::<f64>() / mm.len() as f64).collect();
-        let modes = members.iter().map(|mm| mm.iter().map(|&m| ms.multiplicity(m as usize)).sum()).collect();
+        let q = members
+            .iter()
+            .map(|mm| mm.iter().map(|&m| ms.q[m as usize]).sum::<f64>() / mm.len() as f64)
+            .collect();
+        let modes = members
+            .iter()
+            .map(|mm| mm.iter().map(|&m| ms.multiplicity(m as usize)).sum())
+            .collect();
         let packed = members.iter().map(|mm| mm.len() as u64).collect();
-        Binning { bin_of, q, modes, packed, members }
+        Binning {
+            bin_of,
+            q,
+            modes,
+            packed,
+            members,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -145,7 +172,10 @@ impl Binning {
 
     /// Average of a per-mode quantity over each bin, with the measurement's weights.
     pub fn average(&self, f: impl Fn(usize) -> f64) -> Vec<f64> {
-        self.members.iter().map(|mm| mm.iter().map(|&m| f(m as usize)).sum::<f64>() / mm.len() as f64).collect()
+        self.members
+            .iter()
+            .map(|mm| mm.iter().map(|&m| f(m as usize)).sum::<f64>() / mm.len() as f64)
+            .collect()
     }
 }
 

@@ -28,9 +28,16 @@ pub enum Direction {
 impl Kinetics {
     pub fn from_scene(d: &Dynamics) -> Self {
         match d.kinetics {
-            KineticsKind::Rouse => Kinetics::Rouse { friction: d.friction.unwrap() },
-            KineticsKind::Zimm => Kinetics::Zimm { viscosity: d.viscosity.unwrap() },
-            KineticsKind::RouseZimm => Kinetics::Crossover { friction: d.friction.unwrap(), viscosity: d.viscosity.unwrap() },
+            KineticsKind::Rouse => Kinetics::Rouse {
+                friction: d.friction.unwrap(),
+            },
+            KineticsKind::Zimm => Kinetics::Zimm {
+                viscosity: d.viscosity.unwrap(),
+            },
+            KineticsKind::RouseZimm => Kinetics::Crossover {
+                friction: d.friction.unwrap(),
+                viscosity: d.viscosity.unwrap(),
+            },
         }
     }
 
@@ -43,23 +50,36 @@ impl Kinetics {
         match *self {
             Kinetics::Rouse { friction } => 1.0 / friction,
             Kinetics::Zimm { viscosity } => zimm(viscosity),
-            Kinetics::Crossover { friction, viscosity } => 1.0 / friction + zimm(viscosity),
+            Kinetics::Crossover {
+                friction,
+                viscosity,
+            } => 1.0 / friction + zimm(viscosity),
         }
     }
 
     /// Crossover wave number k_h = 1/(4 eta L0) (only for the crossover kinetics).
     pub fn crossover_q(&self) -> Option<f64> {
         match *self {
-            Kinetics::Crossover { friction, viscosity } => Some(friction / (4.0 * viscosity)),
+            Kinetics::Crossover {
+                friction,
+                viscosity,
+            } => Some(friction / (4.0 * viscosity)),
             _ => None,
         }
     }
 
     pub fn describe(&self) -> String {
         match *self {
-            Kinetics::Rouse { friction } => format!("Rouse, Lambda = 1/zeta = {:.4e}", 1.0 / friction),
-            Kinetics::Zimm { viscosity } => format!("Zimm, Lambda = 1/(4 eta q), eta = {viscosity:.4e}"),
-            Kinetics::Crossover { friction, viscosity } => format!(
+            Kinetics::Rouse { friction } => {
+                format!("Rouse, Lambda = 1/zeta = {:.4e}", 1.0 / friction)
+            }
+            Kinetics::Zimm { viscosity } => {
+                format!("Zimm, Lambda = 1/(4 eta q), eta = {viscosity:.4e}")
+            }
+            Kinetics::Crossover {
+                friction,
+                viscosity,
+            } => format!(
                 "Rouse+Zimm crossover, Lambda = {:.4e} + 1/(4 eta q), eta = {viscosity:.4e}, k_h = {:.4e}",
                 1.0 / friction,
                 friction / (4.0 * viscosity)

@@ -15,8 +15,14 @@ pub struct Mat {
 
 impl Mat {
     pub fn zeros(dim: usize) -> Self {
-        assert!(dim >= 1 && dim <= MAX_DIM, "block dimension {dim} out of range");
-        Mat { dim, a: [[0.0; MAX_DIM]; MAX_DIM] }
+        assert!(
+            dim >= 1 && dim <= MAX_DIM,
+            "block dimension {dim} out of range"
+        );
+        Mat {
+            dim,
+            a: [[0.0; MAX_DIM]; MAX_DIM],
+        }
     }
 
     pub fn identity(dim: usize) -> Self {

@@ -25,11 +25,16 @@ pub fn stream_seed(seed: u64, replica: u64) -> u64 {
 
 pub struct Noise {
     rng: Xoshiro256PlusPlus,
+    /// Reused buffer for batches of normals (no allocation in the hot loop).
+    scratch: Vec<f64>,
 }
 
 impl Noise {
     pub fn for_replica(seed: u64, replica: u64) -> Self {
-        Noise { rng: Xoshiro256PlusPlus::seed_from_u64(stream_seed(seed, replica)) }
+        Noise {
+            rng: Xoshiro256PlusPlus::seed_from_u64(stream_seed(seed, replica)),
+            scratch: Vec::new(),
+        }
     }
 
     /// One standard normal.
@@ -38,11 +43,28 @@ impl Noise {
         self.rng.sample(StandardNormal)
     }
 
+    /// The next `n` normals, in stream order, in a reused buffer. Drawing a batch
+    /// in a tight loop and using it in a second one is faster than interleaving.
+    pub fn batch(&mut self, n: usize) -> &[f64] {
+        if self.scratch.len() < n {
+            self.scratch.resize(n, 0.0);
+        }
+        // A local copy of the generator lets its state stay in registers.
+        let mut rng = self.rng.clone();
+        for x in &mut self.scratch[..n] {
+            *x = rng.sample(StandardNormal);
+        }
+        self.rng = rng;
+        &self.scratch[..n]
+    }
+
     /// Fill a buffer with standard normals.
     pub fn fill(&mut self, buf: &mut [f64]) {
+        let mut rng = self.rng.clone();
         for x in buf {
-            *x = self.rng.sample(StandardNormal);
+            *x = rng.sample(StandardNormal);
         }
+        self.rng = rng;
     }
 }
 
@@ -52,9 +74,18 @@ mod tests {
 
     #[test]
     fn streams_differ_and_repeat() {
-        let a: Vec<f64> = { let mut n = Noise::for_replica(1, 0); (0..4).map(|_| n.normal()).collect() };
-        let b: Vec<f64> = { let mut n = Noise::for_replica(1, 0); (0..4).map(|_| n.normal()).collect() };
-        let c: Vec<f64> = { let mut n = Noise::for_replica(1, 1); (0..4).map(|_| n.normal()).collect() };
+        let a: Vec<f64> = {
+            let mut n = Noise::for_replica(1, 0);
+            (0..4).map(|_| n.normal()).collect()
+        };
+        let b: Vec<f64> = {
+            let mut n = Noise::for_replica(1, 0);
+            (0..4).map(|_| n.normal()).collect()
+        };
+        let c: Vec<f64> = {
+            let mut n = Noise::for_replica(1, 1);
+            (0..4).map(|_| n.normal()).collect()
+        };
         assert_eq!(a, b);
         assert_ne!(a, c);
     }

@@ -5,12 +5,12 @@ use crate::error::{Error, Result};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::exact::{AffineMaps, Exact};
 use crate::integrate::explicit::{Explicit, Scheme};
-use crate::integrate::{block_ops, BlockOps, Gap, Integrator};
+use crate::integrate::{BlockOps, Gap, Integrator, block_ops};
 use crate::kinetics::Kinetics;
 use crate::model::{self, Model};
+use crate::observe::ObserverSpec;
 use crate::observe::correlation::CorrelationSpec;
 use crate::observe::spectrum::SpectrumSpec;
-use crate::observe::ObserverSpec;
 use crate::scene::{Bins, Initial, IntegratorKind, Scene};
 use std::collections::BTreeSet;
 
@@ -29,8 +29,12 @@ pub enum Stepping {
 impl Stepping {
     pub fn describe(self) -> &'static str {
         match self {
-            Stepping::Independent => "independent equilibrium draws (only static observables; the exact update of infinite length)",
-            Stepping::Jump => "exact jumps from one observation time to the next (exact for any interval)",
+            Stepping::Independent => {
+                "independent equilibrium draws (only static observables; the exact update of infinite length)"
+            }
+            Stepping::Jump => {
+                "exact jumps from one observation time to the next (exact for any interval)"
+            }
             Stepping::EveryDt => "every dt (an explicit scheme's bias is what it is run for)",
         }
     }
@@ -63,7 +67,11 @@ pub struct Schedule {
 
 impl Schedule {
     pub fn new(everys: Vec<u64>, steps: u64) -> Self {
-        Schedule { everys, steps, cur: 0 }
+        Schedule {
+            everys,
+            steps,
+            cur: 0,
+        }
     }
 }
 
@@ -76,7 +84,12 @@ impl Iterator for Schedule {
             return None;
         }
         self.cur = next;
-        let mask = self.everys.iter().enumerate().filter(|(_, e)| next % **e == 0).fold(0u64, |m, (i, _)| m | (1 << i));
+        let mask = self
+            .everys
+            .iter()
+            .enumerate()
+            .filter(|(_, e)| next % **e == 0)
+            .fold(0u64, |m, (i, _)| m | (1 << i));
         Some((next, mask))
     }
 }
@@ -84,7 +97,10 @@ impl Iterator for Schedule {
 fn bins_doc(b: Bins, ms: &ModeSet) -> String {
     match b {
         Bins::Distinct => "one bin per distinct |q| of the grid".into(),
-        Bins::Shells(k) => format!("{k} equal-width shells in |q| on (0, {:.4e}], empty shells dropped", ms.q_corner()),
+        Bins::Shells(k) => format!(
+            "{k} equal-width shells in |q| on (0, {:.4e}], empty shells dropped",
+            ms.q_corner()
+        ),
     }
 }
 
@@ -93,7 +109,11 @@ impl Plan {
         let model = model::from_scene(&scene);
         let kinetics = Kinetics::from_scene(&scene.dynamics);
         // Memory first: nothing large is allocated before the scene is known to fit.
-        let mem = memory_estimate(&scene, model.components().len(), rayon::current_num_threads());
+        let mem = memory_estimate(
+            &scene,
+            model.components().len(),
+            rayon::current_num_threads(),
+        );
         let avail = available_memory();
         if mem as f64 > 0.8 * avail as f64 {
             return Err(Error::input(format!(
@@ -147,7 +167,9 @@ impl Plan {
                 )));
             }
             if x >= 2.0 {
-                notes.push(format!("dynamics.allow_unstable = true: rate*dt = {x:.3e} >= 2, this run will blow up"));
+                notes.push(format!(
+                    "dynamics.allow_unstable = true: rate*dt = {x:.3e} >= 2, this run will blow up"
+                ));
             }
         }
         let mut gaps = BTreeSet::new();
@@ -155,7 +177,11 @@ impl Plan {
         if stepping == Stepping::Jump {
             let mut prev = 0;
             // The gap pattern repeats with the least common multiple of the cadences.
-            let horizon = everys.iter().fold(1u64, |l, &e| lcm_capped(l, e, 1 << 20)).saturating_mul(2).min(scene.run.steps);
+            let horizon = everys
+                .iter()
+                .fold(1u64, |l, &e| lcm_capped(l, e, 1 << 20))
+                .saturating_mul(2)
+                .min(scene.run.steps);
             for (t, _) in Schedule::new(everys.clone(), horizon) {
                 gaps.insert(Gap::Steps(t - prev));
                 prev = t;
@@ -167,7 +193,9 @@ impl Plan {
         let gaps: Vec<Gap> = gaps.into_iter().collect();
         let integrator: Box<dyn Integrator> = match kind {
             IntegratorKind::Exact => Box::new(Exact::new(ops.clone(), ms.clone(), kt, dt, &gaps)),
-            IntegratorKind::EulerMaruyama => Box::new(Explicit::new(Scheme::EulerMaruyama, &ops, &ms, kt, dt)),
+            IntegratorKind::EulerMaruyama => {
+                Box::new(Explicit::new(Scheme::EulerMaruyama, &ops, &ms, kt, dt))
+            }
             IntegratorKind::Heun => Box::new(Explicit::new(Scheme::Heun, &ops, &ms, kt, dt)),
         };
         let equilibrium = AffineMaps::exact(&ops, &ms, kt, f64::INFINITY);
@@ -175,7 +203,10 @@ impl Plan {
             notes.push("run.initial = \"flat\" has no effect: static samples are independent equilibrium draws".into());
         }
         if scene.run.equilibration > 0 && stepping == Stepping::Independent {
-            notes.push("run.equilibration is skipped: static samples are independent equilibrium draws".into());
+            notes.push(
+                "run.equilibration is skipped: static samples are independent equilibrium draws"
+                    .into(),
+            );
         }
         if scene.run.initial == Initial::Flat && stepping != Stepping::Independent {
             let need = 5.0 / slowest.0;
@@ -189,7 +220,11 @@ impl Plan {
 
         // Per-observation amplitude factor of each mode's slowest eigen-rate: sets block lengths.
         let slow_rate: Vec<f64> = (0..ms.len())
-            .map(|m| ops.iter().map(|o| o.rates[m * o.energy.dim]).fold(f64::INFINITY, f64::min))
+            .map(|m| {
+                ops.iter()
+                    .map(|o| o.rates[m * o.energy.dim])
+                    .fold(f64::INFINITY, f64::min)
+            })
             .collect();
         let factor_for = |every: u64| {
             let integ = integrator.as_ref();
@@ -209,7 +244,17 @@ impl Plan {
             let n_obs = scene.run.steps / sp.every;
             let m = model.as_ref();
             let th = |k: usize| m.spectrum_theory(c, ms.q[k]);
-            observers.push(Box::new(SpectrumSpec::new(c, cname, sp.every, bins, &ms, th, &factor_for(sp.every), n_obs, bins_doc(sp.bins, &ms))));
+            observers.push(Box::new(SpectrumSpec::new(
+                c,
+                cname,
+                sp.every,
+                bins,
+                &ms,
+                th,
+                &factor_for(sp.every),
+                n_obs,
+                bins_doc(sp.bins, &ms),
+            )));
         }
         if let Some(cs) = &scene.observe.correlation {
             let bins = Binning::new(&ms, cs.bins);
@@ -233,11 +278,27 @@ impl Plan {
                 bins_doc(cs.bins, &ms),
             )));
         }
-        Ok(Plan { scene, model, kinetics, modes: ms, ops, integrator, equilibrium, stepping, observers, slowest, stiffest, notes })
+        Ok(Plan {
+            scene,
+            model,
+            kinetics,
+            modes: ms,
+            ops,
+            integrator,
+            equilibrium,
+            stepping,
+            observers,
+            slowest,
+            stiffest,
+            notes,
+        })
     }
 
     pub fn schedule(&self) -> Schedule {
-        Schedule::new(self.observers.iter().map(|o| o.every()).collect(), self.scene.run.steps)
+        Schedule::new(
+            self.observers.iter().map(|o| o.every()).collect(),
+            self.scene.run.steps,
+        )
     }
 
     /// Number of observation times: multiples of any observer's `every` in
@@ -247,7 +308,11 @@ impl Plan {
         let steps = self.scene.run.steps;
         let mut total: i128 = 0;
         for subset in 1u32..(1 << everys.len()) {
-            let l = everys.iter().enumerate().filter(|(i, _)| subset & (1 << i) != 0).fold(1u64, |l, (_, &e)| lcm_capped(l, e, u64::MAX));
+            let l = everys
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| subset & (1 << i) != 0)
+                .fold(1u64, |l, (_, &e)| lcm_capped(l, e, u64::MAX));
             let sign = if subset.count_ones() % 2 == 1 { 1 } else { -1 };
             total += sign * (steps / l) as i128;
         }
@@ -259,8 +324,14 @@ impl Plan {
         let comps = self.model.components().len() as u64;
         let m = self.modes.len() as u64;
         let updates = match self.stepping {
-            Stepping::Independent | Stepping::Jump => self.n_observation_times() + u64::from(self.scene.run.equilibration > 0),
-            Stepping::EveryDt => self.scene.run.steps.saturating_add(self.scene.run.equilibration),
+            Stepping::Independent | Stepping::Jump => {
+                self.n_observation_times() + u64::from(self.scene.run.equilibration > 0)
+            }
+            Stepping::EveryDt => self
+                .scene
+                .run
+                .steps
+                .saturating_add(self.scene.run.equilibration),
         };
         comps.saturating_mul(m).saturating_mul(updates)
     }
@@ -289,11 +360,23 @@ impl Plan {
             ms.n_complex,
             ms.len() - ms.n_complex
         );
-        out += &format!("  q from {:.4e} to {:.4e} (corner)\n", 2.0 * std::f64::consts::PI / ms.length, ms.q_corner());
-        out += &format!("integrator: {}, stepping {}\n", self.integrator.name(), self.stepping.describe());
+        out += &format!(
+            "  q from {:.4e} to {:.4e} (corner)\n",
+            2.0 * std::f64::consts::PI / ms.length,
+            ms.q_corner()
+        );
+        out += &format!(
+            "integrator: {}, stepping {}\n",
+            self.integrator.name(),
+            self.stepping.describe()
+        );
         let why = match (s.dynamics.integrator, self.stepping) {
-            (IntegratorKind::Exact, Stepping::Independent) => "the scene observes only static quantities, so nothing needs the trajectory",
-            (IntegratorKind::Exact, _) => "time correlations need the trajectory, and the exact update is unbiased at any interval",
+            (IntegratorKind::Exact, Stepping::Independent) => {
+                "the scene observes only static quantities, so nothing needs the trajectory"
+            }
+            (IntegratorKind::Exact, _) => {
+                "time correlations need the trajectory, and the exact update is unbiased at any interval"
+            }
             _ => "the scene asks for an explicit scheme",
         };
         out += &format!("  why: {why}\n");
@@ -308,12 +391,20 @@ impl Plan {
             self.stiffest.0 * dt
         );
         if s.dynamics.integrator.is_explicit() {
-            let scheme = if s.dynamics.integrator == IntegratorKind::Heun { Scheme::Heun } else { Scheme::EulerMaruyama };
+            let scheme = if s.dynamics.integrator == IntegratorKind::Heun {
+                Scheme::Heun
+            } else {
+                Scheme::EulerMaruyama
+            };
             let x = self.stiffest.0 * dt;
             out += &format!(
                 "  largest stable dt {:.6e}; stationary variance bias of the stiffest mode: x{:.6}\n",
                 2.0 / self.stiffest.0,
-                if x < 2.0 { crate::integrate::explicit::variance_ratio(scheme, x) } else { f64::INFINITY }
+                if x < 2.0 {
+                    crate::integrate::explicit::variance_ratio(scheme, x)
+                } else {
+                    f64::INFINITY
+                }
             );
         }
         let run = &s.run;
@@ -371,7 +462,12 @@ pub fn memory_estimate(s: &Scene, components: usize, threads: usize) -> u64 {
     let modes = n * n / 2 + 2;
     let comps = components as u64;
     let tables = 8 * modes * comps * comps * 6;
-    let history = s.observe.correlation.as_ref().map(|c| (c.max_lag + 1) * modes * 16).unwrap_or(0);
+    let history = s
+        .observe
+        .correlation
+        .as_ref()
+        .map(|c| (c.max_lag + 1) * modes * 16)
+        .unwrap_or(0);
     let in_flight = (threads as u64).min(s.run.replicas).max(1);
     tables + in_flight * (comps * modes * 16 + history)
 }

@@ -18,11 +18,15 @@ const H: f64 = 380.0;
 const M: (f64, f64, f64, f64) = (70.0, 20.0, 40.0, 50.0); // left, right, top, bottom
 
 fn esc(t: &str) -> String {
-    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 fn log_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
-    let (lo, hi) = v.filter(|x| x.is_finite() && *x > 0.0).fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+    let (lo, hi) = v
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
     if !(hi > 0.0) {
         return None;
     }
@@ -32,26 +36,64 @@ fn log_range(v: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
 
 fn panel(p: &Panel, x0: f64) -> String {
     let mut s = String::new();
-    let pts = p.q.iter().zip(p.y).zip(p.err).filter(|((q, y), _)| **q > 0.0 && y.is_finite() && **y > 0.0);
-    let Some((xl, xh)) = log_range(p.q.iter().copied()) else { return s };
-    let ys = pts.clone().flat_map(|((_, y), e)| [*y, (y - e).max(y * 0.5), y + e]).chain(p.theory.iter().copied());
-    let Some((yl, yh)) = log_range(ys) else { return s };
+    let pts =
+        p.q.iter()
+            .zip(p.y)
+            .zip(p.err)
+            .filter(|((q, y), _)| **q > 0.0 && y.is_finite() && **y > 0.0);
+    let Some((xl, xh)) = log_range(p.q.iter().copied()) else {
+        return s;
+    };
+    let ys = pts
+        .clone()
+        .flat_map(|((_, y), e)| [*y, (y - e).max(y * 0.5), y + e])
+        .chain(p.theory.iter().copied());
+    let Some((yl, yh)) = log_range(ys) else {
+        return s;
+    };
     let (pw, ph) = (W - M.0 - M.1, H - M.2 - M.3);
     let fx = |x: f64| x0 + M.0 + (x.log10() - xl) / (xh - xl) * pw;
     let fy = |y: f64| M.2 + ph - (y.log10() - yl) / (yh - yl) * ph;
-    s += &format!("<rect x='{}' y='{}' width='{pw}' height='{ph}' fill='none' stroke='#333'/>\n", x0 + M.0, M.2);
-    s += &format!("<text x='{}' y='24' font-size='14' text-anchor='middle'>{}</text>\n", x0 + M.0 + pw / 2.0, esc(p.title));
+    s += &format!(
+        "<rect x='{}' y='{}' width='{pw}' height='{ph}' fill='none' stroke='#333'/>\n",
+        x0 + M.0,
+        M.2
+    );
+    s += &format!(
+        "<text x='{}' y='24' font-size='14' text-anchor='middle'>{}</text>\n",
+        x0 + M.0 + pw / 2.0,
+        esc(p.title)
+    );
     for d in xl as i32..=xh as i32 {
         let x = fx(10f64.powi(d));
-        s += &format!("<line x1='{x}' y1='{}' x2='{x}' y2='{}' stroke='#ccc'/>\n", M.2, M.2 + ph);
-        s += &format!("<text x='{x}' y='{}' font-size='11' text-anchor='middle'>1e{d}</text>\n", M.2 + ph + 16.0);
+        s += &format!(
+            "<line x1='{x}' y1='{}' x2='{x}' y2='{}' stroke='#ccc'/>\n",
+            M.2,
+            M.2 + ph
+        );
+        s += &format!(
+            "<text x='{x}' y='{}' font-size='11' text-anchor='middle'>1e{d}</text>\n",
+            M.2 + ph + 16.0
+        );
     }
     for d in yl as i32..=yh as i32 {
         let y = fy(10f64.powi(d));
-        s += &format!("<line x1='{}' y1='{y}' x2='{}' y2='{y}' stroke='#ccc'/>\n", x0 + M.0, x0 + M.0 + pw);
-        s += &format!("<text x='{}' y='{}' font-size='11' text-anchor='end'>1e{d}</text>\n", x0 + M.0 - 4.0, y + 4.0);
+        s += &format!(
+            "<line x1='{}' y1='{y}' x2='{}' y2='{y}' stroke='#ccc'/>\n",
+            x0 + M.0,
+            x0 + M.0 + pw
+        );
+        s += &format!(
+            "<text x='{}' y='{}' font-size='11' text-anchor='end'>1e{d}</text>\n",
+            x0 + M.0 - 4.0,
+            y + 4.0
+        );
     }
-    s += &format!("<text x='{}' y='{}' font-size='12' text-anchor='middle'>q</text>\n", x0 + M.0 + pw / 2.0, H - 12.0);
+    s += &format!(
+        "<text x='{}' y='{}' font-size='12' text-anchor='middle'>q</text>\n",
+        x0 + M.0 + pw / 2.0,
+        H - 12.0
+    );
     s += &format!(
         "<text x='{}' y='{}' font-size='12' text-anchor='middle' transform='rotate(-90 {} {})'>{}</text>\n",
         x0 + 16.0,
@@ -60,19 +102,24 @@ fn panel(p: &Panel, x0: f64) -> String {
         M.2 + ph / 2.0,
         esc(p.ylabel)
     );
-    let line: Vec<String> = p
-        .q
-        .iter()
-        .zip(p.theory)
-        .filter(|(q, t)| **q > 0.0 && t.is_finite() && **t > 0.0)
-        .map(|(q, t)| format!("{:.2},{:.2}", fx(*q), fy(*t)))
-        .collect();
-    s += &format!("<polyline points='{}' fill='none' stroke='#d62728' stroke-width='1.5'/>\n", line.join(" "));
+    let line: Vec<String> =
+        p.q.iter()
+            .zip(p.theory)
+            .filter(|(q, t)| **q > 0.0 && t.is_finite() && **t > 0.0)
+            .map(|(q, t)| format!("{:.2},{:.2}", fx(*q), fy(*t)))
+            .collect();
+    s += &format!(
+        "<polyline points='{}' fill='none' stroke='#d62728' stroke-width='1.5'/>\n",
+        line.join(" ")
+    );
     for ((q, y), e) in pts {
         let (x, yy) = (fx(*q), fy(*y));
         if e.is_finite() && *e > 0.0 {
             let lo = fy((y - e).max(10f64.powf(yl)));
-            s += &format!("<line x1='{x:.2}' y1='{lo:.2}' x2='{x:.2}' y2='{:.2}' stroke='#1f77b4'/>\n", fy(y + e));
+            s += &format!(
+                "<line x1='{x:.2}' y1='{lo:.2}' x2='{x:.2}' y2='{:.2}' stroke='#1f77b4'/>\n",
+                fy(y + e)
+            );
         }
         s += &format!("<circle cx='{x:.2}' cy='{yy:.2}' r='2.2' fill='#1f77b4'/>\n");
     }
@@ -83,16 +130,36 @@ fn panel(p: &Panel, x0: f64) -> String {
 pub fn figure(sections: &[Section], title: &str) -> String {
     let mut panels = Vec::new();
     for sec in sections {
-        let (Some(q), name) = (sec.f64("q"), sec.group.as_str()) else { continue };
+        let (Some(q), name) = (sec.f64("q"), sec.group.as_str()) else {
+            continue;
+        };
         match name {
             "spectrum" => {
-                if let (Some(y), Some(e), Some(t)) = (sec.f64("S"), sec.f64("S_err"), sec.f64("S_theory")) {
-                    panels.push(Panel { title: "static spectrum", ylabel: "S(q) = <|h_q|^2>/A", q, y, err: e, theory: t });
+                if let (Some(y), Some(e), Some(t)) =
+                    (sec.f64("S"), sec.f64("S_err"), sec.f64("S_theory"))
+                {
+                    panels.push(Panel {
+                        title: "static spectrum",
+                        ylabel: "S(q) = <|h_q|^2>/A",
+                        q,
+                        y,
+                        err: e,
+                        theory: t,
+                    });
                 }
             }
             "correlation" => {
-                if let (Some(y), Some(e), Some(t)) = (sec.f64("rate"), sec.f64("rate_err"), sec.f64("rate_theory")) {
-                    panels.push(Panel { title: "relaxation rate", ylabel: "Gamma(q)", q, y, err: e, theory: t });
+                if let (Some(y), Some(e), Some(t)) =
+                    (sec.f64("rate"), sec.f64("rate_err"), sec.f64("rate_theory"))
+                {
+                    panels.push(Panel {
+                        title: "relaxation rate",
+                        ylabel: "Gamma(q)",
+                        q,
+                        y,
+                        err: e,
+                        theory: t,
+                    });
                 }
             }
             _ => {}

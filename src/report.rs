@@ -39,7 +39,11 @@ pub fn summary(plan: &Plan, out: &Outcome, path: &str) -> String {
 
 /// Theory tables for `flicker theory`.
 pub fn theory_table(plan: &Plan, sections: &[Section], path: &str) -> String {
-    let mut r = format!("theory for scene {} ({})\n", plan.scene.name, plan.model.name());
+    let mut r = format!(
+        "theory for scene {} ({})\n",
+        plan.scene.name,
+        plan.model.name()
+    );
     for sec in sections {
         let q = sec.f64("q").unwrap_or(&[]);
         if let Some(s) = sec.f64("S_theory") {

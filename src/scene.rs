@@ -177,7 +177,12 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<Scene> {
 pub fn parse(text: &str, file: &str, name: &str, overrides: &[String]) -> Result<Scene> {
     let mut root: Table = toml::from_str(text).map_err(|e| {
         let line = e.span().map(|s| line_of(text, s.start));
-        let msg = e.message().lines().next().unwrap_or("invalid TOML").to_string();
+        let msg = e
+            .message()
+            .lines()
+            .next()
+            .unwrap_or("invalid TOML")
+            .to_string();
         match line {
             Some(l) => Error::input(format!("{file}:{l}: TOML syntax error: {msg}")),
             None => Error::input(format!("{file}: TOML syntax error: {msg}")),
@@ -194,7 +199,12 @@ pub fn parse(text: &str, file: &str, name: &str, overrides: &[String]) -> Result
         set_paths.insert(key);
         let _ = value;
     }
-    let r = Reader { file, root: &root, lines: &lines, set: &set_paths };
+    let r = Reader {
+        file,
+        root: &root,
+        lines: &lines,
+        set: &set_paths,
+    };
     // Unknown keys first: a typo (`kapa`) is reported as itself, not as the key it hides.
     r.check_unknown()?;
     read_scene(&r, name, overrides)
@@ -229,7 +239,10 @@ const SCHEMA: &[&str] = &[
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
 /// escaped (so a message stays one line and `"a.b"` is not confused with `a.b`).
 fn seg(k: &str) -> String {
-    if !k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-') {
+    if !k.is_empty()
+        && k.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
         k.to_string()
     } else {
         format!("{k:?}")
@@ -237,12 +250,19 @@ fn seg(k: &str) -> String {
 }
 
 fn join(prefix: &str, k: &str) -> String {
-    if prefix.is_empty() { seg(k) } else { format!("{prefix}.{}", seg(k)) }
+    if prefix.is_empty() {
+        seg(k)
+    } else {
+        format!("{prefix}.{}", seg(k))
+    }
 }
 
 /// One line, at most `max` characters, for echoing user text in a message.
 fn one_line(s: &str, max: usize) -> String {
-    let flat: String = s.chars().map(|c| if c.is_control() { ' ' } else { c }).collect();
+    let flat: String = s
+        .chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect();
     if flat.chars().count() > max {
         format!("{}...", flat.chars().take(max).collect::<String>())
     } else {
@@ -251,10 +271,19 @@ fn one_line(s: &str, max: usize) -> String {
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].bytes().filter(|&b| b == b'\n').count() + 1
+    text[..offset.min(text.len())]
+        .bytes()
+        .filter(|&b| b == b'\n')
+        .count()
+        + 1
 }
 
-fn collect_lines(text: &str, t: &toml::de::DeTable, prefix: &str, out: &mut HashMap<String, usize>) {
+fn collect_lines(
+    text: &str,
+    t: &toml::de::DeTable,
+    prefix: &str,
+    out: &mut HashMap<String, usize>,
+) {
     for (k, v) in t.iter() {
         let path = join(prefix, k.get_ref());
         out.insert(path.clone(), line_of(text, k.span().start));
@@ -268,27 +297,41 @@ fn collect_lines(text: &str, t: &toml::de::DeTable, prefix: &str, out: &mut Hash
 /// fails it is taken as a string (so `--set dynamics.integrator=heun` works).
 fn apply_override(root: &mut Table, o: &str, file: &str) -> Result<(String, Value)> {
     let Some((key, raw)) = o.split_once('=') else {
-        return Err(Error::input(format!("--set {}: expected KEY=VALUE, e.g. --set membrane.kappa=12.5", one_line(o, 80))));
+        return Err(Error::input(format!(
+            "--set {}: expected KEY=VALUE, e.g. --set membrane.kappa=12.5",
+            one_line(o, 80)
+        )));
     };
     let parts: Vec<&str> = key.trim().split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(Error::input(format!("--set {}: empty key", one_line(o, 80))));
+        return Err(Error::input(format!(
+            "--set {}: empty key",
+            one_line(o, 80)
+        )));
     }
     let key = parts.iter().map(|p| seg(p)).collect::<Vec<_>>().join(".");
     let raw = raw.trim();
     let value = match toml::from_str::<Table>(&format!("v = {raw}")) {
-        Ok(mut t) if t.len() == 1 => t.remove("v").unwrap_or_else(|| Value::String(raw.to_string())),
+        Ok(mut t) if t.len() == 1 => t
+            .remove("v")
+            .unwrap_or_else(|| Value::String(raw.to_string())),
         _ => Value::String(raw.to_string()),
     };
     let mut t = &mut *root;
     for (i, p) in parts[..parts.len() - 1].iter().enumerate() {
-        let entry = t.entry(p.to_string()).or_insert_with(|| Value::Table(Table::new()));
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| Value::Table(Table::new()));
         match entry {
             Value::Table(sub) => t = sub,
             _ => {
                 return Err(Error::input(format!(
                     "{file}: --set {key}: {} is not a table",
-                    parts[..=i].iter().map(|p| seg(p)).collect::<Vec<_>>().join(".")
+                    parts[..=i]
+                        .iter()
+                        .map(|p| seg(p))
+                        .collect::<Vec<_>>()
+                        .join(".")
                 )));
             }
         }
@@ -352,7 +395,8 @@ impl Reader<'_> {
     /// "file:line" for a key, or "file (--set KEY)" for an override of the key,
     /// of a table holding it, or of a key inside it.
     fn at(&self, path: &str) -> String {
-        let within = |a: &str, b: &str| a == b || a.strip_prefix(b).is_some_and(|r| r.starts_with('.'));
+        let within =
+            |a: &str, b: &str| a == b || a.strip_prefix(b).is_some_and(|r| r.starts_with('.'));
         if let Some(s) = self.set.iter().find(|s| within(path, s) || within(s, path)) {
             format!("{} (--set {s})", self.file)
         } else if let Some(l) = self.lines.get(path) {
@@ -363,7 +407,10 @@ impl Reader<'_> {
     }
 
     fn get(&self, path: &str) -> Option<&Value> {
-        debug_assert!(SCHEMA.contains(&path), "{path} is read but missing from SCHEMA");
+        debug_assert!(
+            SCHEMA.contains(&path),
+            "{path} is read but missing from SCHEMA"
+        );
         self.lookup(path)
     }
 
@@ -372,18 +419,28 @@ impl Reader<'_> {
     }
 
     fn bad(&self, path: &str, v: &Value, what: &str) -> Error {
-        Error::input(format!("{}: {path} = {}: must be {what}", self.at(path), show(v)))
+        Error::input(format!(
+            "{}: {path} = {}: must be {what}",
+            self.at(path),
+            show(v)
+        ))
     }
 
     fn f64_opt(&self, path: &str, range: Range) -> Result<Option<f64>> {
-        let Some(v) = self.get(path) else { return Ok(None) };
+        let Some(v) = self.get(path) else {
+            return Ok(None);
+        };
         let x = match v {
             Value::Float(x) => *x,
             Value::Integer(i) => *i as f64,
             _ => return Err(self.bad(path, v, &range.describe())),
         };
         if !x.is_finite() || x.abs() > BIG || !range.contains(x) {
-            let extra = if x.is_finite() && x.abs() > BIG { format!(" with |x| <= {BIG:e}") } else { String::new() };
+            let extra = if x.is_finite() && x.abs() > BIG {
+                format!(" with |x| <= {BIG:e}")
+            } else {
+                String::new()
+            };
             return Err(self.bad(path, v, &format!("{}{extra}", range.describe())));
         }
         Ok(Some(x))
@@ -397,10 +454,14 @@ impl Reader<'_> {
     }
 
     fn u64_opt(&self, path: &str, lo: u64, hi: u64) -> Result<Option<u64>> {
-        let Some(v) = self.get(path) else { return Ok(None) };
+        let Some(v) = self.get(path) else {
+            return Ok(None);
+        };
         let range = format!("an integer in [{lo}, {hi}]");
         match v {
-            Value::Integer(i) if *i >= lo as i64 && (*i as u64) <= hi && *i >= 0 => Ok(Some(*i as u64)),
+            Value::Integer(i) if *i >= lo as i64 && (*i as u64) <= hi && *i >= 0 => {
+                Ok(Some(*i as u64))
+            }
             _ => Err(self.bad(path, v, &range)),
         }
     }
@@ -412,15 +473,27 @@ impl Reader<'_> {
         }
     }
 
-    fn choice<'c>(&self, path: &str, allowed: &[&'c str], default: Option<&'c str>, what: &str) -> Result<&'c str> {
-        let list = allowed.iter().map(|a| format!("\"{a}\"")).collect::<Vec<_>>().join(", ");
+    fn choice<'c>(
+        &self,
+        path: &str,
+        allowed: &[&'c str],
+        default: Option<&'c str>,
+        what: &str,
+    ) -> Result<&'c str> {
+        let list = allowed
+            .iter()
+            .map(|a| format!("\"{a}\""))
+            .collect::<Vec<_>>()
+            .join(", ");
         match self.get(path) {
             None => default.ok_or_else(|| self.missing(path, &format!("{what}: one of {list}"))),
             Some(Value::String(s)) => allowed
                 .iter()
                 .find(|a| **a == s.as_str())
                 .copied()
-                .ok_or_else(|| self.bad(path, &Value::String(s.clone()), &format!("one of {list}"))),
+                .ok_or_else(|| {
+                    self.bad(path, &Value::String(s.clone()), &format!("one of {list}"))
+                }),
             Some(v) => Err(self.bad(path, v, &format!("one of {list}"))),
         }
     }
@@ -454,7 +527,11 @@ impl Reader<'_> {
     /// Every key in the file must be in [`SCHEMA`] (types and ranges are checked later).
     /// Reports the unknown key that comes first in the file.
     fn check_unknown(&self) -> Result<()> {
-        let is_table = |p: &str| SCHEMA.iter().any(|s| s.strip_prefix(p).is_some_and(|r| r.starts_with('.')));
+        let is_table = |p: &str| {
+            SCHEMA
+                .iter()
+                .any(|s| s.strip_prefix(p).is_some_and(|r| r.starts_with('.')))
+        };
         let mut unknown: Vec<(String, String)> = Vec::new();
         let mut stack: Vec<(String, &Table)> = vec![(String::new(), self.root)];
         while let Some((prefix, t)) = stack.pop() {
@@ -470,11 +547,17 @@ impl Reader<'_> {
             }
         }
         // First in the file; overrides (no line) last, then by name.
-        let Some((path, parent)) = unknown.into_iter().min_by_key(|(p, _)| (self.lines.get(p).copied().unwrap_or(usize::MAX), p.clone())) else {
+        let Some((path, parent)) = unknown
+            .into_iter()
+            .min_by_key(|(p, _)| (self.lines.get(p).copied().unwrap_or(usize::MAX), p.clone()))
+        else {
             return Ok(());
         };
-        let (prefix, table) =
-            if parent.is_empty() { (String::new(), "the top level".to_string()) } else { (format!("{parent}."), format!("[{parent}]")) };
+        let (prefix, table) = if parent.is_empty() {
+            (String::new(), "the top level".to_string())
+        } else {
+            (format!("{parent}."), format!("[{parent}]"))
+        };
         let mut known: Vec<&str> = SCHEMA
             .iter()
             .filter_map(|s| s.strip_prefix(prefix.as_str()))
@@ -511,17 +594,32 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     for t in ["membrane", "box", "dynamics", "run", "observe"] {
         r.has_table(t)?;
     }
-    let model = match r.choice("membrane.model", &["elastic-surface"], Some("elastic-surface"), "the membrane model")? {
+    let model = match r.choice(
+        "membrane.model",
+        &["elastic-surface"],
+        Some("elastic-surface"),
+        "the membrane model",
+    )? {
         _ => ModelKind::ElasticSurface,
     };
-    let kappa = r.f64("membrane.kappa", None, Range::Positive, "bending rigidity, energy units")?;
+    let kappa = r.f64(
+        "membrane.kappa",
+        None,
+        Range::Positive,
+        "bending rigidity, energy units",
+    )?;
     let kt = r.f64("membrane.kT", Some(1.0), Range::Positive, "thermal energy")?;
     let n = r.u64("box.n", None, 4, MAX_N, "points per side, even, >= 4")?;
     if n % 2 != 0 {
         let v = r.lookup("box.n").unwrap();
         return Err(r.bad("box.n", v, &format!("an even integer in [4, {MAX_N}]")));
     }
-    let length = r.f64("box.length", None, Range::Positive, "box side, length units")?;
+    let length = r.f64(
+        "box.length",
+        None,
+        Range::Positive,
+        "box side, length units",
+    )?;
     let q_min = 2.0 * std::f64::consts::PI / length;
     // Negative tension is allowed while every grid mode stays stable: sigma > -kappa q_min^2.
     let tension = r.f64("membrane.tension", Some(0.0), Range::Any, "surface tension")?;
@@ -534,10 +632,23 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             &format!("> -kappa*(2 pi/L)^2 = {sigma_floor:.6e} (a more negative tension makes the longest mode unstable)"),
         ));
     }
-    let membrane = Membrane { model, kappa, tension, kt };
-    let box_ = BoxSpec { n: n as usize, length };
+    let membrane = Membrane {
+        model,
+        kappa,
+        tension,
+        kt,
+    };
+    let box_ = BoxSpec {
+        n: n as usize,
+        length,
+    };
 
-    let kinetics = match r.choice("dynamics.kinetics", &["rouse", "zimm", "rouse+zimm"], None, "kinetic coefficient")? {
+    let kinetics = match r.choice(
+        "dynamics.kinetics",
+        &["rouse", "zimm", "rouse+zimm"],
+        None,
+        "kinetic coefficient",
+    )? {
         "rouse" => KineticsKind::Rouse,
         "zimm" => KineticsKind::Zimm,
         _ => KineticsKind::RouseZimm,
@@ -547,10 +658,22 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     let needs_visc = matches!(kinetics, KineticsKind::Zimm | KineticsKind::RouseZimm);
     let needs_fric = matches!(kinetics, KineticsKind::Rouse | KineticsKind::RouseZimm);
     if needs_visc && viscosity.is_none() {
-        return Err(r.missing("dynamics.viscosity", &format!("solvent viscosity eta, needed by kinetics = \"{}\"", kinetics.name())));
+        return Err(r.missing(
+            "dynamics.viscosity",
+            &format!(
+                "solvent viscosity eta, needed by kinetics = \"{}\"",
+                kinetics.name()
+            ),
+        ));
     }
     if needs_fric && friction.is_none() {
-        return Err(r.missing("dynamics.friction", &format!("friction zeta per area, needed by kinetics = \"{}\"", kinetics.name())));
+        return Err(r.missing(
+            "dynamics.friction",
+            &format!(
+                "friction zeta per area, needed by kinetics = \"{}\"",
+                kinetics.name()
+            ),
+        ));
     }
     if !needs_visc && viscosity.is_some() {
         return Err(Error::input(format!(
@@ -564,24 +687,52 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             r.at("dynamics.friction")
         )));
     }
-    let integrator = match r.choice("dynamics.integrator", &["exact", "euler-maruyama", "heun"], Some("exact"), "integrator")? {
+    let integrator = match r.choice(
+        "dynamics.integrator",
+        &["exact", "euler-maruyama", "heun"],
+        Some("exact"),
+        "integrator",
+    )? {
         "exact" => IntegratorKind::Exact,
         "euler-maruyama" => IntegratorKind::EulerMaruyama,
         _ => IntegratorKind::Heun,
     };
-    let dt = r.f64("dynamics.dt", None, Range::Positive, "time step, time units")?;
+    let dt = r.f64(
+        "dynamics.dt",
+        None,
+        Range::Positive,
+        "time step, time units",
+    )?;
     let allow_unstable = r.bool("dynamics.allow_unstable", false)?;
-    let dynamics = Dynamics { kinetics, viscosity, friction, integrator, dt, allow_unstable };
+    let dynamics = Dynamics {
+        kinetics,
+        viscosity,
+        friction,
+        integrator,
+        dt,
+        allow_unstable,
+    };
 
     let steps = r.u64("run.steps", None, 1, MAX_STEPS, "number of time steps")?;
     let equilibration = r.u64("run.equilibration", Some(0), 0, MAX_STEPS, "")?;
     let replicas = r.u64("run.replicas", Some(1), 1, 10_000_000, "")?;
     let seed = r.u64("run.seed", Some(1), 0, i64::MAX as u64, "")?;
-    let initial = match r.choice("run.initial", &["equilibrium", "flat"], Some("equilibrium"), "start state")? {
+    let initial = match r.choice(
+        "run.initial",
+        &["equilibrium", "flat"],
+        Some("equilibrium"),
+        "start state",
+    )? {
         "flat" => Initial::Flat,
         _ => Initial::Equilibrium,
     };
-    let run = Run { steps, equilibration, replicas, seed, initial };
+    let run = Run {
+        steps,
+        equilibration,
+        replicas,
+        seed,
+        initial,
+    };
 
     let spectrum = if r.has_table("observe.spectrum")? {
         let every = r.u64("observe.spectrum.every", Some(1), 1, steps, "")?;
@@ -592,18 +743,31 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     };
     let correlation = if r.has_table("observe.correlation")? {
         let every = r.u64("observe.correlation.every", Some(1), 1, steps, "")?;
-        let max_lag = r.u64("observe.correlation.max_lag", None, 1, 1_000_000, "number of lags, in observations")?;
+        let max_lag = r.u64(
+            "observe.correlation.max_lag",
+            None,
+            1,
+            1_000_000,
+            "number of lags, in observations",
+        )?;
         if max_lag.saturating_add(1).saturating_mul(every) > steps {
             let v = r.lookup("observe.correlation.max_lag").unwrap();
             return Err(r.bad(
                 "observe.correlation.max_lag",
                 v,
-                &format!("at most run.steps/every - 1 = {} so that at least one time origin fits", (steps / every).saturating_sub(1)),
+                &format!(
+                    "at most run.steps/every - 1 = {} so that at least one time origin fits",
+                    (steps / every).saturating_sub(1)
+                ),
             ));
         }
         let default_bins = spectrum.as_ref().map(|s| s.bins).unwrap_or(Bins::Distinct);
         let bins = r.bins("observe.correlation.bins", default_bins)?;
-        Some(CorrelationSpec { every, max_lag, bins })
+        Some(CorrelationSpec {
+            every,
+            max_lag,
+            bins,
+        })
     } else {
         None
     };
@@ -613,7 +777,10 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             r.file
         )));
     }
-    let observe = Observe { spectrum, correlation };
+    let observe = Observe {
+        spectrum,
+        correlation,
+    };
 
     let mut scene = Scene {
         name: name.to_string(),
@@ -643,7 +810,13 @@ pub fn resolved_toml(s: &Scene) -> String {
         out += &format!("# --set {o}\n");
     }
     out += "[membrane]\n";
-    out += &format!("model = \"{}\"\nkappa = {}\ntension = {}\nkT = {}\n", s.membrane.model.name(), f(s.membrane.kappa), f(s.membrane.tension), f(s.membrane.kt));
+    out += &format!(
+        "model = \"{}\"\nkappa = {}\ntension = {}\nkT = {}\n",
+        s.membrane.model.name(),
+        f(s.membrane.kappa),
+        f(s.membrane.tension),
+        f(s.membrane.kt)
+    );
     out += &format!("\n[box]\nn = {}\nlength = {}\n", s.box_.n, f(s.box_.length));
     let d = &s.dynamics;
     out += &format!("\n[dynamics]\nkinetics = \"{}\"\n", d.kinetics.name());
@@ -653,7 +826,12 @@ pub fn resolved_toml(s: &Scene) -> String {
     if let Some(z) = d.friction {
         out += &format!("friction = {}\n", f(z));
     }
-    out += &format!("integrator = \"{}\"\ndt = {}\nallow_unstable = {}\n", d.integrator.name(), f(d.dt), d.allow_unstable);
+    out += &format!(
+        "integrator = \"{}\"\ndt = {}\nallow_unstable = {}\n",
+        d.integrator.name(),
+        f(d.dt),
+        d.allow_unstable
+    );
     let r = &s.run;
     let init = match r.initial {
         Initial::Equilibrium => "equilibrium",
@@ -664,10 +842,19 @@ pub fn resolved_toml(s: &Scene) -> String {
         r.steps, r.equilibration, r.replicas, r.seed
     );
     if let Some(sp) = &s.observe.spectrum {
-        out += &format!("\n[observe.spectrum]\nevery = {}\nbins = {}\n", sp.every, bins(sp.bins));
+        out += &format!(
+            "\n[observe.spectrum]\nevery = {}\nbins = {}\n",
+            sp.every,
+            bins(sp.bins)
+        );
     }
     if let Some(c) = &s.observe.correlation {
-        out += &format!("\n[observe.correlation]\nevery = {}\nmax_lag = {}\nbins = {}\n", c.every, c.max_lag, bins(c.bins));
+        out += &format!(
+            "\n[observe.correlation]\nevery = {}\nmax_lag = {}\nbins = {}\n",
+            c.every,
+            c.max_lag,
+            bins(c.bins)
+        );
     }
     out
 }
@@ -711,15 +898,31 @@ every = 10
         let bad = OK.replace("kappa = 20.0", "kappa = 20.0\nkapa = 1");
         let e = parse(&bad, "t.toml", "t", &[]).unwrap_err().to_string();
         assert!(e.contains("unknown key membrane.kapa"), "{e}");
-        let e = parse(OK, "t.toml", "t", &["membrane.kappa=-1".into()]).unwrap_err().to_string();
-        assert!(e.contains("--set membrane.kappa") && e.contains("> 0"), "{e}");
-        let e = parse(OK, "t.toml", "t", &["membrane.kappa=nan".into()]).unwrap_err().to_string();
+        let e = parse(OK, "t.toml", "t", &["membrane.kappa=-1".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--set membrane.kappa") && e.contains("> 0"),
+            "{e}"
+        );
+        let e = parse(OK, "t.toml", "t", &["membrane.kappa=nan".into()])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("membrane.kappa"), "{e}");
     }
 
     #[test]
     fn overrides_apply() {
-        let s = parse(OK, "t.toml", "t", &["dynamics.integrator=heun".into(), "membrane.kappa=12.5".into()]).unwrap();
+        let s = parse(
+            OK,
+            "t.toml",
+            "t",
+            &[
+                "dynamics.integrator=heun".into(),
+                "membrane.kappa=12.5".into(),
+            ],
+        )
+        .unwrap();
         assert_eq!(s.dynamics.integrator, IntegratorKind::Heun);
         assert_eq!(s.membrane.kappa, 12.5);
         assert!(s.resolved.contains("# --set membrane.kappa=12.5"));

@@ -47,89 +47,247 @@ max_lag = 5
 /// line `file.toml:LINE`, the allowed range or values, or the reason).
 const CASES: &[(&str, &str, &str)] = &[
     // TOML syntax
-    ("syntax_error.toml", "TOML syntax error", "syntax_error.toml:7:"),
-    ("duplicate_key.toml", "duplicate key", "duplicate_key.toml:5:"),
+    (
+        "syntax_error.toml",
+        "TOML syntax error",
+        "syntax_error.toml:7:",
+    ),
+    (
+        "duplicate_key.toml",
+        "duplicate key",
+        "duplicate_key.toml:5:",
+    ),
     // unknown keys and tables
-    ("unknown_top_key.toml", "unknown key title", "unknown_top_key.toml:2:"),
-    ("unknown_key_typo.toml", "unknown key membrane.kapa", "known in [membrane]: kT, kappa, model, tension"),
-    ("unknown_key_extra.toml", "unknown key dynamics.temperature", "unknown_key_extra.toml:16:"),
-    ("unknown_table.toml", "unknown key observe.structure", "unknown_table.toml:29:"),
-    ("unknown_table_top.toml", "unknown key solvent", "unknown_table_top.toml:29:"),
-    ("quoted_dotted_key.toml", "unknown key \"membrane.kappa\"", "quoted_dotted_key.toml:2:"),
+    (
+        "unknown_top_key.toml",
+        "unknown key title",
+        "unknown_top_key.toml:2:",
+    ),
+    (
+        "unknown_key_typo.toml",
+        "unknown key membrane.kapa",
+        "known in [membrane]: kT, kappa, model, tension",
+    ),
+    (
+        "unknown_key_extra.toml",
+        "unknown key dynamics.temperature",
+        "unknown_key_extra.toml:16:",
+    ),
+    (
+        "unknown_table.toml",
+        "unknown key observe.structure",
+        "unknown_table.toml:29:",
+    ),
+    (
+        "unknown_table_top.toml",
+        "unknown key solvent",
+        "unknown_table_top.toml:29:",
+    ),
+    (
+        "quoted_dotted_key.toml",
+        "unknown key \"membrane.kappa\"",
+        "quoted_dotted_key.toml:2:",
+    ),
     // wrong types
-    ("kappa_string.toml", "membrane.kappa = \"1.0\"", "kappa_string.toml:3:"),
+    (
+        "kappa_string.toml",
+        "membrane.kappa = \"1.0\"",
+        "kappa_string.toml:3:",
+    ),
     ("kappa_array.toml", "membrane.kappa", "a finite number > 0"),
     ("kappa_table.toml", "membrane.kappa", "a finite number > 0"),
-    ("kappa_bool.toml", "membrane.kappa = true", "a finite number > 0"),
+    (
+        "kappa_bool.toml",
+        "membrane.kappa = true",
+        "a finite number > 0",
+    ),
     ("n_float.toml", "box.n = 8.0", "an integer in [4, 65536]"),
     ("n_string.toml", "box.n = \"8\"", "an integer in [4, 65536]"),
     ("box_integer.toml", "box = 8", "must be a table"),
-    ("observe_spectrum_integer.toml", "observe.spectrum = 10", "must be a table"),
-    ("kinetics_multiline.toml", "dynamics.kinetics", "one of \"rouse\", \"zimm\", \"rouse+zimm\""),
-    ("allow_unstable_string.toml", "dynamics.allow_unstable", "true or false"),
+    (
+        "observe_spectrum_integer.toml",
+        "observe.spectrum = 10",
+        "must be a table",
+    ),
+    (
+        "kinetics_multiline.toml",
+        "dynamics.kinetics",
+        "one of \"rouse\", \"zimm\", \"rouse+zimm\"",
+    ),
+    (
+        "allow_unstable_string.toml",
+        "dynamics.allow_unstable",
+        "true or false",
+    ),
     ("steps_float.toml", "run.steps", "an integer in [1, "),
-    ("bins_float.toml", "observe.correlation.bins", "\"distinct\" or a number of radial shells"),
+    (
+        "bins_float.toml",
+        "observe.correlation.bins",
+        "\"distinct\" or a number of radial shells",
+    ),
     // out of range
-    ("kappa_negative.toml", "membrane.kappa = -1.0", "a finite number > 0"),
+    (
+        "kappa_negative.toml",
+        "membrane.kappa = -1.0",
+        "a finite number > 0",
+    ),
     ("kappa_zero.toml", "membrane.kappa", "> 0"),
-    ("kappa_nan.toml", "membrane.kappa = NaN", "a finite number > 0"),
-    ("kappa_inf.toml", "membrane.kappa = inf", "a finite number > 0"),
+    (
+        "kappa_nan.toml",
+        "membrane.kappa = NaN",
+        "a finite number > 0",
+    ),
+    (
+        "kappa_inf.toml",
+        "membrane.kappa = inf",
+        "a finite number > 0",
+    ),
     ("kappa_huge.toml", "membrane.kappa = 1e200", "|x| <= 1e150"),
     ("kt_zero.toml", "membrane.kT", "> 0"),
-    ("tension_too_negative.toml", "membrane.tension", "> -kappa*(2 pi/L)^2 = -6.168503e-1"),
+    (
+        "tension_too_negative.toml",
+        "membrane.tension",
+        "> -kappa*(2 pi/L)^2 = -6.168503e-1",
+    ),
     ("tension_nan.toml", "membrane.tension", "a finite number"),
-    ("model_director.toml", "membrane.model = \"director\"", "one of \"elastic-surface\""),
+    (
+        "model_director.toml",
+        "membrane.model = \"director\"",
+        "one of \"elastic-surface\"",
+    ),
     ("n_odd.toml", "box.n = 9", "an even integer in [4, 65536]"),
     ("n_two.toml", "box.n = 2", "[4, 65536]"),
     ("n_negative.toml", "box.n = -8", "[4, 65536]"),
     ("n_huge.toml", "box.n = 1000000000", "[4, 65536]"),
     ("length_zero.toml", "box.length", "a finite number > 0"),
-    ("length_negative.toml", "box.length = -8.0", "length_negative.toml:8:"),
+    (
+        "length_negative.toml",
+        "box.length = -8.0",
+        "length_negative.toml:8:",
+    ),
     ("viscosity_negative.toml", "dynamics.viscosity", "> 0"),
     ("dt_zero.toml", "dynamics.dt", "dt_zero.toml:15:"),
-    ("dt_negative.toml", "dynamics.dt = -0.05", "a finite number > 0"),
+    (
+        "dt_negative.toml",
+        "dynamics.dt = -0.05",
+        "a finite number > 0",
+    ),
     ("steps_zero.toml", "run.steps = 0", "an integer in [1, "),
     ("replicas_zero.toml", "run.replicas = 0", "[1, 10000000]"),
     ("seed_negative.toml", "run.seed = -1", "[0, "),
     ("equilibration_negative.toml", "run.equilibration", "[0, "),
-    ("initial_unknown.toml", "run.initial = \"random\"", "one of \"equilibrium\", \"flat\""),
+    (
+        "initial_unknown.toml",
+        "run.initial = \"random\"",
+        "one of \"equilibrium\", \"flat\"",
+    ),
     ("every_zero.toml", "observe.spectrum.every = 0", "[1, 100]"),
-    ("every_beyond_steps.toml", "observe.spectrum.every = 1000", "[1, 100]"),
-    ("max_lag_too_large.toml", "observe.correlation.max_lag = 10", "run.steps/every - 1 = 9"),
-    ("max_lag_overflow.toml", "observe.correlation.max_lag", "run.steps/every - 1 = 0"),
+    (
+        "every_beyond_steps.toml",
+        "observe.spectrum.every = 1000",
+        "[1, 100]",
+    ),
+    (
+        "max_lag_too_large.toml",
+        "observe.correlation.max_lag = 10",
+        "run.steps/every - 1 = 9",
+    ),
+    (
+        "max_lag_overflow.toml",
+        "observe.correlation.max_lag",
+        "run.steps/every - 1 = 0",
+    ),
     ("steps_too_many.toml", "run.steps", "[1, 1000000000000000]"),
     ("bins_zero.toml", "observe.spectrum.bins = 0", "[1, 100000]"),
-    ("bins_string.toml", "observe.spectrum.bins = \"foo\"", "\"distinct\""),
+    (
+        "bins_string.toml",
+        "observe.spectrum.bins = \"foo\"",
+        "\"distinct\"",
+    ),
     // missing keys and inconsistent combinations
-    ("missing_kappa.toml", "missing key membrane.kappa", "bending rigidity"),
+    (
+        "missing_kappa.toml",
+        "missing key membrane.kappa",
+        "bending rigidity",
+    ),
     ("missing_n.toml", "missing key box.n", "even, >= 4"),
     ("missing_length.toml", "missing key box.length", "box side"),
     ("missing_dt.toml", "missing key dynamics.dt", "time step"),
     ("missing_steps.toml", "missing key run.steps", "time steps"),
-    ("missing_kinetics.toml", "missing key dynamics.kinetics", "one of \"rouse\", \"zimm\", \"rouse+zimm\""),
-    ("missing_max_lag.toml", "missing key observe.correlation.max_lag", "number of lags"),
+    (
+        "missing_kinetics.toml",
+        "missing key dynamics.kinetics",
+        "one of \"rouse\", \"zimm\", \"rouse+zimm\"",
+    ),
+    (
+        "missing_max_lag.toml",
+        "missing key observe.correlation.max_lag",
+        "number of lags",
+    ),
     ("empty.toml", "missing key membrane.kappa", "empty.toml: "),
-    ("zimm_no_viscosity.toml", "missing key dynamics.viscosity", "kinetics = \"zimm\""),
-    ("rouse_no_friction.toml", "missing key dynamics.friction", "kinetics = \"rouse\""),
-    ("rouse_with_viscosity.toml", "dynamics.viscosity", "not used by kinetics = \"rouse\""),
-    ("zimm_with_friction.toml", "dynamics.friction", "not used by kinetics = \"zimm\""),
-    ("kinetics_unknown.toml", "dynamics.kinetics = \"stokes\"", "one of \"rouse\", \"zimm\", \"rouse+zimm\""),
-    ("integrator_unknown.toml", "dynamics.integrator = \"rk4\"", "one of \"exact\", \"euler-maruyama\", \"heun\""),
-    ("no_observers.toml", "observe.spectrum", "nothing to observe"),
+    (
+        "zimm_no_viscosity.toml",
+        "missing key dynamics.viscosity",
+        "kinetics = \"zimm\"",
+    ),
+    (
+        "rouse_no_friction.toml",
+        "missing key dynamics.friction",
+        "kinetics = \"rouse\"",
+    ),
+    (
+        "rouse_with_viscosity.toml",
+        "dynamics.viscosity",
+        "not used by kinetics = \"rouse\"",
+    ),
+    (
+        "zimm_with_friction.toml",
+        "dynamics.friction",
+        "not used by kinetics = \"zimm\"",
+    ),
+    (
+        "kinetics_unknown.toml",
+        "dynamics.kinetics = \"stokes\"",
+        "one of \"rouse\", \"zimm\", \"rouse+zimm\"",
+    ),
+    (
+        "integrator_unknown.toml",
+        "dynamics.integrator = \"rk4\"",
+        "one of \"exact\", \"euler-maruyama\", \"heun\"",
+    ),
+    (
+        "no_observers.toml",
+        "observe.spectrum",
+        "nothing to observe",
+    ),
     // refused by the plan
-    ("euler_unstable.toml", "dynamics.dt", "the stiffest mode k = (4, 4)"),
-    ("heun_unstable.toml", "dynamics.dt", "the largest stable dt is 9.227521e-3"),
+    (
+        "euler_unstable.toml",
+        "dynamics.dt",
+        "the stiffest mode k = (4, 4)",
+    ),
+    (
+        "heun_unstable.toml",
+        "dynamics.dt",
+        "the largest stable dt is 9.227521e-3",
+    ),
 ];
 
 /// In range, but refused for memory. See `memory_refusal` (ignored for now).
 const MEMORY_CASE: (&str, &str, &str) = ("n_memory.toml", "box.n = 60000", "GiB");
 
 fn scene_path(file: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad_scenes").join(file)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/bad_scenes")
+        .join(file)
 }
 
 fn config(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name).display().to_string()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("configs")
+        .join(name)
+        .display()
+        .to_string()
 }
 
 /// Run the binary under an address-space limit, two threads, backtraces on.
@@ -201,7 +359,10 @@ fn bad_scene_problems((file, key, extra): (&str, &str, &str), dir: &Path) -> Vec
     let mut all = Vec::new();
     let runs = [
         ("check", flicker(&["check", path])),
-        ("run", flicker(&["run", path, "--quiet", "--out", out_file.to_str().unwrap()])),
+        (
+            "run",
+            flicker(&["run", path, "--quiet", "--out", out_file.to_str().unwrap()]),
+        ),
     ];
     for (cmd, out) in runs {
         let mut p = problems(&out, 2, &[file, key, extra]);
@@ -216,10 +377,21 @@ fn bad_scene_problems((file, key, extra): (&str, &str, &str), dir: &Path) -> Vec
 #[test]
 fn bad_scenes_exit_2_with_one_line() {
     let dir = temp_dir("scenes");
-    let failures: Vec<String> = CASES.iter().flat_map(|&c| bad_scene_problems(c, &dir)).collect();
-    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let failures: Vec<String> = CASES
+        .iter()
+        .flat_map(|&c| bad_scene_problems(c, &dir))
+        .collect();
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(failures.is_empty(), "{} problems:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} problems:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
     assert!(left.is_empty(), "files left in the output folder: {left:?}");
 }
 
@@ -251,19 +423,39 @@ fn corpus_is_well_formed() {
     assert_eq!(files, listed, "tests/bad_scenes/ and CASES differ");
     for f in &files {
         let text = std::fs::read_to_string(scene_path(f)).unwrap();
-        assert!(text.starts_with("# defect: "), "{f}: first line must say the defect");
+        assert!(
+            text.starts_with("# defect: "),
+            "{f}: first line must say the defect"
+        );
     }
     // The base scene is valid, so each file's one edit is its one defect.
     let scene = flicker::scene::parse(BASE, "base.toml", "base", &[]).expect("BASE must be valid");
-    flicker::plan::Plan::new(scene).map_err(|e| e.to_string()).expect("BASE must plan");
+    flicker::plan::Plan::new(scene)
+        .map_err(|e| e.to_string())
+        .expect("BASE must plan");
 }
 
 #[test]
 fn unreadable_scene_files() {
     let out = flicker(&["check", "/nonexistent/flicker/none.toml"]);
-    assert_fails(&out, 2, &["/nonexistent/flicker/none.toml", "not found"], "nonexistent scene");
-    let out = flicker(&["run", "/nonexistent/flicker/none.toml", "--out", "/nonexistent/flicker/x.h5"]);
-    assert_fails(&out, 2, &["none.toml", "not found"], "nonexistent scene (run)");
+    assert_fails(
+        &out,
+        2,
+        &["/nonexistent/flicker/none.toml", "not found"],
+        "nonexistent scene",
+    );
+    let out = flicker(&[
+        "run",
+        "/nonexistent/flicker/none.toml",
+        "--out",
+        "/nonexistent/flicker/x.h5",
+    ]);
+    assert_fails(
+        &out,
+        2,
+        &["none.toml", "not found"],
+        "nonexistent scene (run)",
+    );
 
     let dir = temp_dir("unreadable");
     let d = dir.to_str().unwrap();
@@ -272,7 +464,12 @@ fn unreadable_scene_files() {
     let binary = dir.join("binary.toml");
     std::fs::write(&binary, [0xff, 0xfe, b'\n', 0x00, 0xc3]).unwrap();
     let out = flicker(&["check", binary.to_str().unwrap()]);
-    assert_fails(&out, 2, &["binary.toml", "cannot read scene file"], "a scene that is not UTF-8");
+    assert_fails(
+        &out,
+        2,
+        &["binary.toml", "cannot read scene file"],
+        "a scene that is not UTF-8",
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -280,18 +477,42 @@ fn unreadable_scene_files() {
 fn bad_overrides() {
     let base = config("dimensionless.toml");
     for (set, needles) in [
-        ("membrane.kappa", &["--set membrane.kappa", "expected KEY=VALUE"][..]),
+        (
+            "membrane.kappa",
+            &["--set membrane.kappa", "expected KEY=VALUE"][..],
+        ),
         ("=1", &["--set =1", "empty key"]),
-        ("membrane..kappa=1", &["--set membrane..kappa=1", "empty key"]),
-        ("membrane.kappa=-1", &["--set membrane.kappa", "dimensionless.toml", "> 0"]),
+        (
+            "membrane..kappa=1",
+            &["--set membrane..kappa=1", "empty key"],
+        ),
+        (
+            "membrane.kappa=-1",
+            &["--set membrane.kappa", "dimensionless.toml", "> 0"],
+        ),
         ("membrane.kappa=nan", &["--set membrane.kappa", "NaN"]),
         ("membrane.kappa=abc", &["--set membrane.kappa", "\"abc\""]),
-        ("membrane.kapa=1", &["--set membrane.kapa", "unknown key membrane.kapa"]),
-        ("solvent.eta=1", &["--set solvent.eta", "unknown key solvent"]),
-        ("membrane.kappa.x=1", &["--set membrane.kappa.x", "membrane.kappa is not a table"]),
-        ("membrane={kappa=-2}", &["--set membrane", "membrane.kappa = -2"]),
+        (
+            "membrane.kapa=1",
+            &["--set membrane.kapa", "unknown key membrane.kapa"],
+        ),
+        (
+            "solvent.eta=1",
+            &["--set solvent.eta", "unknown key solvent"],
+        ),
+        (
+            "membrane.kappa.x=1",
+            &["--set membrane.kappa.x", "membrane.kappa is not a table"],
+        ),
+        (
+            "membrane={kappa=-2}",
+            &["--set membrane", "membrane.kappa = -2"],
+        ),
         ("box.n=15", &["--set box.n", "an even integer"]),
-        ("run.steps=1\nrun.seed=2", &["--set run.steps", "an integer"]),
+        (
+            "run.steps=1\nrun.seed=2",
+            &["--set run.steps", "an integer"],
+        ),
     ] {
         let out = flicker(&["check", &base, "--set", set]);
         assert_fails(&out, 2, needles, &format!("--set {set:?}"));
@@ -301,20 +522,37 @@ fn bad_overrides() {
 #[test]
 fn bad_threads() {
     let base = config("dimensionless.toml");
-    assert_fails(&flicker(&["check", &base, "--threads", "0"]), 2, &["--threads 0"], "--threads 0");
+    assert_fails(
+        &flicker(&["check", &base, "--threads", "0"]),
+        2,
+        &["--threads 0"],
+        "--threads 0",
+    );
     let dir = temp_dir("threads");
     let x = dir.join("x.h5");
     let out = flicker(&["run", &base, "--threads", "0", "--out", x.to_str().unwrap()]);
     assert_fails(&out, 2, &["--threads 0"], "run --threads 0");
     assert!(!x.exists());
     // clap's own errors (usage text, several lines) exit 2 too.
-    assert_eq!(flicker(&["check", &base, "--threads", "many"]).status.code(), Some(2));
+    assert_eq!(
+        flicker(&["check", &base, "--threads", "many"])
+            .status
+            .code(),
+        Some(2)
+    );
     assert_eq!(flicker(&["check", &base, "--bogus"]).status.code(), Some(2));
     assert_eq!(flicker(&["check"]).status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-const FAST: [&str; 6] = ["--set", "run.steps=200", "--set", "observe.correlation.max_lag=5", "--set", "run.replicas=1"];
+const FAST: [&str; 6] = [
+    "--set",
+    "run.steps=200",
+    "--set",
+    "observe.correlation.max_lag=5",
+    "--set",
+    "run.replicas=1",
+];
 
 #[test]
 fn existing_output_needs_force() {
@@ -325,11 +563,25 @@ fn existing_output_needs_force() {
     let mut args = vec!["run", base.as_str(), "--quiet", "--out", xs];
     args.extend(FAST);
     let first = flicker(&args);
-    assert_eq!(first.status.code(), Some(0), "first run failed: {}", String::from_utf8_lossy(&first.stderr));
+    assert_eq!(
+        first.status.code(),
+        Some(0),
+        "first run failed: {}",
+        String::from_utf8_lossy(&first.stderr)
+    );
     let before = std::fs::read(&x).expect("first run wrote no file");
     let second = flicker(&args);
-    assert_fails(&second, 2, &[xs, "output exists", "--force"], "second run without --force");
-    assert_eq!(std::fs::read(&x).unwrap(), before, "the first file was changed");
+    assert_fails(
+        &second,
+        2,
+        &[xs, "output exists", "--force"],
+        "second run without --force",
+    );
+    assert_eq!(
+        std::fs::read(&x).unwrap(),
+        before,
+        "the first file was changed"
+    );
     // No temporary file left behind by the refused run.
     let temps: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -343,7 +595,13 @@ fn existing_output_needs_force() {
 #[test]
 fn unwritable_output_exits_1() {
     let base = config("dimensionless.toml");
-    let mut args = vec!["run", base.as_str(), "--quiet", "--out", "/proc/flicker-test/x.h5"];
+    let mut args = vec![
+        "run",
+        base.as_str(),
+        "--quiet",
+        "--out",
+        "/proc/flicker-test/x.h5",
+    ];
     args.extend(FAST);
     let out = flicker(&args);
     assert_fails(&out, 1, &["/proc/flicker-test"], "output under /proc");
@@ -370,22 +628,61 @@ impl Rng {
 }
 
 const JUNK: &[&str] = &[
-    "-1", "1e999", "\"x\"", "[]", "0", "-0.0", "nan", "-inf", "inf", "1e-320", "1e300", "1e150", "1.5", "2.0", "3", "4",
-    "65534", "65536", "9223372036854775807", "-9223372036854775808", "4611686018427387903", "true", "{}", "\"\"",
-    "[1, 2]", "{ a = 1 }", "\"distinct\"", "\"heun\"", "\"euler-maruyama\"", "\"flat\"", "\"zimm\"", "0x10", "1_000",
-    "\"a\\nb\"", "'''a\nb'''", "1979-05-27",
+    "-1",
+    "1e999",
+    "\"x\"",
+    "[]",
+    "0",
+    "-0.0",
+    "nan",
+    "-inf",
+    "inf",
+    "1e-320",
+    "1e300",
+    "1e150",
+    "1.5",
+    "2.0",
+    "3",
+    "4",
+    "65534",
+    "65536",
+    "9223372036854775807",
+    "-9223372036854775808",
+    "4611686018427387903",
+    "true",
+    "{}",
+    "\"\"",
+    "[1, 2]",
+    "{ a = 1 }",
+    "\"distinct\"",
+    "\"heun\"",
+    "\"euler-maruyama\"",
+    "\"flat\"",
+    "\"zimm\"",
+    "0x10",
+    "1_000",
+    "\"a\\nb\"",
+    "'''a\nb'''",
+    "1979-05-27",
 ];
-const CHARS: &[char] = &['=', '[', ']', '"', '\'', '\n', '#', '.', '-', 'e', '0', '9', '\\', '{', '}', ',', ' ', '\u{0}', 'é'];
+const CHARS: &[char] = &[
+    '=', '[', ']', '"', '\'', '\n', '#', '.', '-', 'e', '0', '9', '\\', '{', '}', ',', ' ',
+    '\u{0}', 'é',
+];
 
 /// Character offsets of the numbers in `t` (start, end).
 fn numbers(t: &[char]) -> Vec<(usize, usize)> {
     let mut v = Vec::new();
     let mut i = 0;
     while i < t.len() {
-        if t[i].is_ascii_digit() && (i == 0 || !(t[i - 1].is_ascii_alphanumeric() || t[i - 1] == '.')) {
+        if t[i].is_ascii_digit()
+            && (i == 0 || !(t[i - 1].is_ascii_alphanumeric() || t[i - 1] == '.'))
+        {
             let start = if i > 0 && t[i - 1] == '-' { i - 1 } else { i };
             let mut end = i;
-            while end < t.len() && (t[end].is_ascii_alphanumeric() || matches!(t[end], '.' | '+' | '-' | '_')) {
+            while end < t.len()
+                && (t[end].is_ascii_alphanumeric() || matches!(t[end], '.' | '+' | '-' | '_'))
+            {
                 end += 1;
             }
             v.push((start, end));
@@ -400,7 +697,12 @@ fn numbers(t: &[char]) -> Vec<(usize, usize)> {
 fn mutate(text: &str, rng: &mut Rng) -> String {
     let mut t: Vec<char> = text.chars().collect();
     for _ in 0..1 + rng.below(3) {
-        let lines: Vec<String> = t.iter().collect::<String>().split_inclusive('\n').map(String::from).collect();
+        let lines: Vec<String> = t
+            .iter()
+            .collect::<String>()
+            .split_inclusive('\n')
+            .map(String::from)
+            .collect();
         match rng.below(7) {
             0 if !t.is_empty() => {
                 t.remove(rng.below(t.len()));
@@ -446,7 +748,9 @@ fn mutate(text: &str, rng: &mut Rng) -> String {
 fn check_error(e: &flicker::error::Error, stage: &str) -> Result<(), String> {
     let m = e.to_string();
     if m.contains('\n') || !m.contains("fuzz.toml") || e.exit_code() != 2 {
-        return Err(format!("{stage} error is not one input-error line naming fuzz.toml: {m:?}"));
+        return Err(format!(
+            "{stage} error is not one input-error line naming fuzz.toml: {m:?}"
+        ));
     }
     Ok(())
 }
@@ -460,10 +764,23 @@ fn fuzz_one(text: &str) -> Result<bool, String> {
     // The resolved text stored in every output file reads back to the same scene.
     let again = flicker::scene::parse(&scene.resolved, "fuzz.toml", "fuzz", &[])
         .map_err(|e| format!("resolved text does not parse: {e}\n{}", scene.resolved))?;
-    if (&again.membrane, &again.box_, &again.dynamics, &again.run, &again.observe)
-        != (&scene.membrane, &scene.box_, &scene.dynamics, &scene.run, &scene.observe)
-    {
-        return Err(format!("resolved text reads back differently:\n{}", scene.resolved));
+    if (
+        &again.membrane,
+        &again.box_,
+        &again.dynamics,
+        &again.run,
+        &again.observe,
+    ) != (
+        &scene.membrane,
+        &scene.box_,
+        &scene.dynamics,
+        &scene.run,
+        &scene.observe,
+    ) {
+        return Err(format!(
+            "resolved text reads back differently:\n{}",
+            scene.resolved
+        ));
     }
     // Plan small scenes only: the point is validation, not building big grids.
     if scene.box_.n > 128 || flicker::plan::memory_estimate(&scene, 1, 1) > 256 << 20 {
@@ -478,7 +795,12 @@ fn fuzz_one(text: &str) -> Result<bool, String> {
 #[test]
 fn fuzz_parse_and_plan() {
     let mut seeds: Vec<String> = vec![BASE.to_string()];
-    for c in ["dimensionless.toml", "helfrich-rouse.toml", "helfrich-tension.toml", "helfrich-zimm.toml"] {
+    for c in [
+        "dimensionless.toml",
+        "helfrich-rouse.toml",
+        "helfrich-tension.toml",
+        "helfrich-zimm.toml",
+    ] {
         seeds.push(std::fs::read_to_string(config(c)).unwrap());
     }
     let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
@@ -493,9 +815,21 @@ fn fuzz_parse_and_plan() {
             Err(_) => failures.push(format!("case {i}: panicked\n--- input:\n{text}")),
         }
     }
-    assert!(failures.is_empty(), "{} failures; first ones:\n{}", failures.len(), failures[..failures.len().min(3)].join("\n\n"));
+    assert!(
+        failures.is_empty(),
+        "{} failures; first ones:\n{}",
+        failures.len(),
+        failures[..failures.len().min(3)].join("\n\n")
+    );
     // The mutations are mild enough that some scenes stay valid.
     assert!(planned > 100, "only {planned} mutated scenes planned");
-    assert!(start.elapsed().as_secs() < 30, "fuzz took {:?}", start.elapsed());
-    eprintln!("fuzz: {planned} of 4000 mutated scenes planned in {:?}", start.elapsed());
+    assert!(
+        start.elapsed().as_secs() < 30,
+        "fuzz took {:?}",
+        start.elapsed()
+    );
+    eprintln!(
+        "fuzz: {planned} of 4000 mutated scenes planned in {:?}",
+        start.elapsed()
+    );
 }

@@ -5,25 +5,48 @@ use common::*;
 
 fn static_scene(n: usize, kappa: f64, tension: f64, bins: &str, samples: u64) -> String {
     let obs = format!("[observe.spectrum]\nevery = 1\nbins = {bins}\n");
-    helfrich(n, n as f64, kappa, tension, "kinetics = \"zimm\"\nviscosity = 1.0\ndt = 0.01", &format!("steps = {samples}\nreplicas = 2\nseed = 5"), &obs)
+    helfrich(
+        n,
+        n as f64,
+        kappa,
+        tension,
+        "kinetics = \"zimm\"\nviscosity = 1.0\ndt = 0.01",
+        &format!("steps = {samples}\nreplicas = 2\nseed = 5"),
+        &obs,
+    )
 }
 
 fn check_spectrum(text: &str, label: &str) {
     let secs = run(text, &[]);
     let s = section(&secs, "spectrum");
-    assert!(data(s, "S").iter().all(|x| x.is_finite() && *x > 0.0), "{label}: non-finite spectrum");
-    assert_consistent(&zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory")), label);
+    assert!(
+        data(s, "S").iter().all(|x| x.is_finite() && *x > 0.0),
+        "{label}: non-finite spectrum"
+    );
+    assert_consistent(
+        &zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory")),
+        label,
+    );
 }
 
 #[test]
 fn tiny_and_huge_bending_rigidity() {
-    check_spectrum(&static_scene(16, 1e-4, 0.0, "\"distinct\"", 400), "kappa = 1e-4");
-    check_spectrum(&static_scene(16, 1e6, 0.0, "\"distinct\"", 400), "kappa = 1e6");
+    check_spectrum(
+        &static_scene(16, 1e-4, 0.0, "\"distinct\"", 400),
+        "kappa = 1e-4",
+    );
+    check_spectrum(
+        &static_scene(16, 1e6, 0.0, "\"distinct\"", 400),
+        "kappa = 1e6",
+    );
 }
 
 #[test]
 fn huge_tension() {
-    check_spectrum(&static_scene(16, 1.0, 1e8, "\"distinct\"", 400), "tension = 1e8");
+    check_spectrum(
+        &static_scene(16, 1.0, 1e8, "\"distinct\"", 400),
+        "tension = 1e8",
+    );
 }
 
 #[test]
@@ -34,7 +57,10 @@ fn smallest_grid() {
 
 #[test]
 fn large_grid_1024() {
-    check_spectrum(&static_scene(1024, 1.0, 0.0, "64", 30), "n = 1024, 64 shells");
+    check_spectrum(
+        &static_scene(1024, 1.0, 0.0, "64", 30),
+        "n = 1024, 64 shells",
+    );
 }
 
 #[test]
@@ -49,12 +75,26 @@ fn huge_dt_with_the_exact_integrator() {
     let probe = plan(&static_scene(16, 1.0, 0.0, "\"distinct\"", 10), &[]);
     let dt = 1e6 / probe.slowest.0;
     let obs = "[observe.spectrum]\nevery = 1\n\n[observe.correlation]\nevery = 1\nmax_lag = 5\n";
-    let text = helfrich(16, 16.0, 1.0, 0.0, &format!("kinetics = \"zimm\"\nviscosity = 1.0\ndt = {dt:e}"), "steps = 800\nreplicas = 2\nseed = 8", obs);
+    let text = helfrich(
+        16,
+        16.0,
+        1.0,
+        0.0,
+        &format!("kinetics = \"zimm\"\nviscosity = 1.0\ndt = {dt:e}"),
+        "steps = 800\nreplicas = 2\nseed = 8",
+        obs,
+    );
     let secs = run(&text, &[]);
     let s = section(&secs, "spectrum");
-    assert_consistent(&zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory")), "huge dt");
+    assert_consistent(
+        &zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory")),
+        "huge dt",
+    );
     let c = section(&secs, "correlation");
-    assert!(data(c, "rate").iter().all(|r| r.is_nan()), "rates beyond one lag must be reported unresolved");
+    assert!(
+        data(c, "rate").iter().all(|r| r.is_nan()),
+        "rates beyond one lag must be reported unresolved"
+    );
 }
 
 #[test]
@@ -63,13 +103,27 @@ fn tiny_dt_with_the_exact_integrator_is_finite() {
     let probe = plan(&static_scene(8, 1.0, 0.0, "\"distinct\"", 10), &[]);
     let dt = 1e-9 / probe.stiffest.0;
     let obs = "[observe.spectrum]\nevery = 1\n\n[observe.correlation]\nevery = 1\nmax_lag = 5\n";
-    let text = helfrich(8, 8.0, 1.0, 0.0, &format!("kinetics = \"zimm\"\nviscosity = 1.0\ndt = {dt:e}"), "steps = 200\nreplicas = 40\nseed = 8", obs);
+    let text = helfrich(
+        8,
+        8.0,
+        1.0,
+        0.0,
+        &format!("kinetics = \"zimm\"\nviscosity = 1.0\ndt = {dt:e}"),
+        "steps = 200\nreplicas = 40\nseed = 8",
+        obs,
+    );
     let secs = run(&text, &[]);
     let c = section(&secs, "correlation");
     assert!(data(c, "C").iter().all(|x| x.is_finite()));
     // Each replica is one block (an independent equilibrium start): the rates are
     // noise-dominated but their error bars say so.
-    assert_consistent(&zscores(data(c, "rate"), data(c, "rate_err"), data(c, "rate_theory")), "tiny dt rates");
+    assert_consistent(
+        &zscores(data(c, "rate"), data(c, "rate_err"), data(c, "rate_theory")),
+        "tiny dt rates",
+    );
     let s = section(&secs, "spectrum");
-    assert_consistent(&zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory")), "tiny dt spectrum");
+    assert_consistent(
+        &zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory")),
+        "tiny dt spectrum",
+    );
 }

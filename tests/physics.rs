@@ -6,9 +6,10 @@
 
 mod common;
 use common::*;
-use flicker::integrate::explicit::{variance_ratio, Scheme};
+use flicker::integrate::explicit::{Scheme, variance_ratio};
 
-const OBS: &str = "[observe.spectrum]\nevery = 2\n\n[observe.correlation]\nevery = 2\nmax_lag = 30\n";
+const OBS: &str =
+    "[observe.spectrum]\nevery = 2\n\n[observe.correlation]\nevery = 2\nmax_lag = 30\n";
 
 fn zimm(eta: f64, dt: f64) -> String {
     format!("kinetics = \"zimm\"\nviscosity = {eta:e}\nintegrator = \"exact\"\ndt = {dt:e}")
@@ -23,7 +24,12 @@ fn spectrum_z(secs: &[flicker::observe::Section]) -> Vec<f64> {
     zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory"))
 }
 fn fit_lags(c: &flicker::observe::Section) -> Vec<u64> {
-    match c.datasets.iter().find(|(n, _)| n == "fit_lags").map(|(_, d)| d) {
+    match c
+        .datasets
+        .iter()
+        .find(|(n, _)| n == "fit_lags")
+        .map(|(_, d)| d)
+    {
         Some(flicker::observe::Data::U64(v)) => v.clone(),
         _ => panic!("no fit_lags"),
     }
@@ -36,14 +42,38 @@ fn rate_z(secs: &[flicker::observe::Section]) -> Vec<f64> {
 // Scenes: n = 16, L = 16. Time step and lag chosen so the slowest mode relaxes
 // within a few hundred lags and a good share of the bins is resolved.
 fn zimm_scene(tension: f64) -> String {
-    helfrich(16, 16.0, 1.0, tension, &zimm(1.0, 0.05), "steps = 40000\nreplicas = 4\nseed = 101", OBS)
+    helfrich(
+        16,
+        16.0,
+        1.0,
+        tension,
+        &zimm(1.0, 0.05),
+        "steps = 40000\nreplicas = 4\nseed = 101",
+        OBS,
+    )
 }
 fn rouse_scene(tension: f64) -> String {
-    helfrich(16, 16.0, 1.0, tension, &rouse(1.0, 0.2), "steps = 40000\nreplicas = 4\nseed = 202", OBS)
+    helfrich(
+        16,
+        16.0,
+        1.0,
+        tension,
+        &rouse(1.0, 0.2),
+        "steps = 40000\nreplicas = 4\nseed = 202",
+        OBS,
+    )
 }
 fn crossover_scene() -> String {
     let d = "kinetics = \"rouse+zimm\"\nviscosity = 1.0\nfriction = 2.0\nintegrator = \"exact\"\ndt = 0.1";
-    helfrich(16, 16.0, 1.0, 0.0, d, "steps = 40000\nreplicas = 4\nseed = 303", OBS)
+    helfrich(
+        16,
+        16.0,
+        1.0,
+        0.0,
+        d,
+        "steps = 40000\nreplicas = 4\nseed = 303",
+        OBS,
+    )
 }
 
 #[test]
@@ -61,13 +91,22 @@ fn spectrum_matches_theory_zimm_and_rouse_with_and_without_tension() {
     }
     // Calibrated error bars: the spread of z over all bins is about one.
     let (_, _, rms, _) = chi2(&all);
-    assert!((0.7..1.3).contains(&rms), "rms z over {} bins = {rms:.3}", all.len());
+    assert!(
+        (0.7..1.3).contains(&rms),
+        "rms z over {} bins = {rms:.3}",
+        all.len()
+    );
 }
 
 #[test]
 fn relaxation_rates_match_theory_rouse_zimm_crossover() {
     let mut all = Vec::new();
-    for (label, text) in [("zimm", zimm_scene(0.0)), ("rouse", rouse_scene(0.0)), ("rouse+zimm", crossover_scene()), ("zimm, tension", zimm_scene(0.5))] {
+    for (label, text) in [
+        ("zimm", zimm_scene(0.0)),
+        ("rouse", rouse_scene(0.0)),
+        ("rouse+zimm", crossover_scene()),
+        ("zimm, tension", zimm_scene(0.5)),
+    ] {
         let secs = run(&text, &[]);
         let z = rate_z(&secs);
         assert_consistent(&z, &format!("rates {label}"));
@@ -91,7 +130,11 @@ fn relaxation_rates_match_theory_rouse_zimm_crossover() {
         all.extend(z);
     }
     let (_, _, rms, _) = chi2(&all);
-    assert!((0.7..1.3).contains(&rms), "rms z of rates over {} bins = {rms:.3}", all.len());
+    assert!(
+        (0.7..1.3).contains(&rms),
+        "rms z of rates over {} bins = {rms:.3}",
+        all.len()
+    );
 }
 
 #[test]
@@ -116,14 +159,22 @@ fn wrong_kinetic_coefficient_is_detected() {
     let wrong = plan(&rouse_scene(0.0), &["dynamics.friction=1.25"]);
     let th: Vec<_> = wrong.observers.iter().map(|o| o.theory()).collect();
     let c = section(&measured, "correlation");
-    let z = zscores(data(c, "rate"), data(c, "rate_err"), data(section(&th, "correlation"), "rate_theory"));
+    let z = zscores(
+        data(c, "rate"),
+        data(c, "rate_err"),
+        data(section(&th, "correlation"), "rate_theory"),
+    );
     assert_inconsistent(&z, "rates vs a 25% wrong friction");
     // Zimm with the wrong viscosity.
     let measured = run(&zimm_scene(0.0), &[]);
     let wrong = plan(&zimm_scene(0.0), &["dynamics.viscosity=1.2"]);
     let th: Vec<_> = wrong.observers.iter().map(|o| o.theory()).collect();
     let c = section(&measured, "correlation");
-    let z = zscores(data(c, "rate"), data(c, "rate_err"), data(section(&th, "correlation"), "rate_theory"));
+    let z = zscores(
+        data(c, "rate"),
+        data(c, "rate_err"),
+        data(section(&th, "correlation"), "rate_theory"),
+    );
     assert_inconsistent(&z, "rates vs a 20% wrong viscosity");
 }
 
@@ -134,7 +185,11 @@ fn wrong_noise_amplitude_is_detected() {
     let measured = run(&zimm_scene(0.0), &["membrane.kT=1.05"]);
     let s = section(&measured, "spectrum");
     let truth = run(&zimm_scene(0.0), &[]);
-    let z = zscores(data(s, "S"), data(s, "S_err"), data(section(&truth, "spectrum"), "S_theory"));
+    let z = zscores(
+        data(s, "S"),
+        data(s, "S_err"),
+        data(section(&truth, "spectrum"), "S_theory"),
+    );
     assert_inconsistent(&z, "S(q) with 5% too much noise power");
 }
 
@@ -143,16 +198,37 @@ fn wrong_noise_amplitude_is_detected() {
 /// so the slowest mode decorrelates in a few hundred steps.
 fn explicit_bias(scheme: &str, x_max: f64, seed: u64) -> (Vec<f64>, Vec<f64>) {
     let (n, l, kappa, sigma, eta) = (8usize, 8.0, 1e-3, 1.0, 1.0);
-    let probe = helfrich(n, l, kappa, sigma, &zimm(eta, 1.0), "steps = 10", "[observe.spectrum]\nevery = 1");
+    let probe = helfrich(
+        n,
+        l,
+        kappa,
+        sigma,
+        &zimm(eta, 1.0),
+        "steps = 10",
+        "[observe.spectrum]\nevery = 1",
+    );
     let p = plan(&probe, &[]);
     let dt = x_max / p.stiffest.0;
-    let dynamics = format!("kinetics = \"zimm\"\nviscosity = {eta:e}\nintegrator = \"{scheme}\"\ndt = {dt:e}");
+    let dynamics =
+        format!("kinetics = \"zimm\"\nviscosity = {eta:e}\nintegrator = \"{scheme}\"\ndt = {dt:e}");
     let run_s = format!("steps = 400000\nequilibration = 20000\nreplicas = 2\nseed = {seed}");
-    let text = helfrich(n, l, kappa, sigma, &dynamics, &run_s, "[observe.spectrum]\nevery = 4");
+    let text = helfrich(
+        n,
+        l,
+        kappa,
+        sigma,
+        &dynamics,
+        &run_s,
+        "[observe.spectrum]\nevery = 4",
+    );
     let p = plan(&text, &[]);
     let secs = run_plan(&p);
     let s = section(&secs, "spectrum");
-    let sch = if scheme == "heun" { Scheme::Heun } else { Scheme::EulerMaruyama };
+    let sch = if scheme == "heun" {
+        Scheme::Heun
+    } else {
+        Scheme::EulerMaruyama
+    };
     let q = data(s, "q");
     let biased: Vec<f64> = q
         .iter()

@@ -8,7 +8,15 @@ use indicatif::ProgressBar;
 
 fn scene() -> String {
     let obs = "[observe.spectrum]\nevery = 3\nbins = 6\n\n[observe.correlation]\nevery = 2\nmax_lag = 10\n";
-    helfrich(12, 12.0, 1.0, 0.1, "kinetics = \"zimm\"\nviscosity = 1.0\ndt = 0.05", "steps = 3000\nreplicas = 5\nseed = 99", obs)
+    helfrich(
+        12,
+        12.0,
+        1.0,
+        0.1,
+        "kinetics = \"zimm\"\nviscosity = 1.0\ndt = 0.05",
+        "steps = 3000\nreplicas = 5\nseed = 99",
+        obs,
+    )
 }
 
 fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
@@ -26,7 +34,10 @@ fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
 }
 
 fn run_threads(threads: usize) -> Vec<Section> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| run(&scene(), &[]))
 }
 
@@ -51,13 +62,20 @@ fn split_replicas_merge_to_the_same_bits() {
     let p = plan(&scene(), &[]);
     let pb = ProgressBar::hidden();
     let whole = ensemble::run(&p, 0..5, &pb).unwrap();
-    let parts = [ensemble::run(&p, 0..2, &pb).unwrap(), ensemble::run(&p, 2..3, &pb).unwrap(), ensemble::run(&p, 3..5, &pb).unwrap()];
+    let parts = [
+        ensemble::run(&p, 0..2, &pb).unwrap(),
+        ensemble::run(&p, 2..3, &pb).unwrap(),
+        ensemble::run(&p, 3..5, &pb).unwrap(),
+    ];
     for (k, o) in p.observers.iter().enumerate() {
         let mut merged: SeriesSet = o.empty();
         for part in &parts {
             merged.merge(&part.series[k]);
         }
         assert_eq!(merged, whole.series[k], "observer {}", o.name());
-        assert_eq!(bits(&[o.reduce(&merged)]), bits(&[whole.sections[k].clone()]));
+        assert_eq!(
+            bits(&[o.reduce(&merged)]),
+            bits(&[whole.sections[k].clone()])
+        );
     }
 }

@@ -2,7 +2,7 @@
 //! x <- e^{-M t} x + B z with B B^T = S - e^{-M t} S e^{-M^T t}, M = Lambda E,
 //! S = A kT E^{-1}. Coefficients are computed once per interval and reused.
 
-use super::{apply_affine, similar_symmetric, BlockOps, Fields, Gap, Integrator, PerMode};
+use super::{BlockOps, Fields, Gap, Integrator, PerMode, apply_affine, similar_symmetric};
 use crate::grid::ModeSet;
 use crate::linalg::Mat;
 use crate::noise::Noise;
@@ -22,36 +22,54 @@ impl AffineMaps {
             let mut d = PerMode::new(dim, ms.len());
             let mut b = PerMode::new(dim, ms.len());
             for m in 0..ms.len() {
-                let split = if ms.is_real(m) { 1.0 } else { std::f64::consts::FRAC_1_SQRT_2 };
+                let split = if ms.is_real(m) {
+                    1.0
+                } else {
+                    std::f64::consts::FRAC_1_SQRT_2
+                };
                 if dim == 1 {
                     let e = op.energy.data[m];
                     let g = op.rates[m];
                     let x = g * t;
                     let decay = if t.is_infinite() { 0.0 } else { (-x).exp() };
-                    let var_frac = if t.is_infinite() { 1.0 } else { -(-2.0 * x).exp_m1() };
+                    let var_frac = if t.is_infinite() {
+                        1.0
+                    } else {
+                        -(-2.0 * x).exp_m1()
+                    };
                     d.data[m] = decay;
                     b.data[m] = split * (ms.area * kt / e * var_frac).sqrt();
                     continue;
                 }
-                let (c, k) = similar_symmetric(&op.energy.get(m), &op.mobility.get(m)).expect("checked in block_ops");
+                let (c, k) = similar_symmetric(&op.energy.get(m), &op.mobility.get(m))
+                    .expect("checked in block_ops");
                 let (w, v) = k.sym_eigen();
                 let mut ed = [0.0; crate::linalg::MAX_DIM];
                 let mut sd = [0.0; crate::linalg::MAX_DIM];
                 for i in 0..dim {
                     let x = w[i] * t;
                     ed[i] = if t.is_infinite() { 0.0 } else { (-x).exp() };
-                    let var_frac = if t.is_infinite() { 1.0 } else { -(-2.0 * x).exp_m1() };
+                    let var_frac = if t.is_infinite() {
+                        1.0
+                    } else {
+                        -(-2.0 * x).exp_m1()
+                    };
                     sd[i] = (ms.area * kt * var_frac / w[i]).sqrt();
                 }
                 let cv = c.mul(&v);
-                let dm = cv.mul(&Mat::diag(&ed[..dim])).mul(&v.transpose()).mul(&c.lower_inverse());
+                let dm = cv
+                    .mul(&Mat::diag(&ed[..dim]))
+                    .mul(&v.transpose())
+                    .mul(&c.lower_inverse());
                 let bm = cv.mul(&Mat::diag(&sd[..dim])).scale(split);
                 d.set(m, &dm);
                 b.set(m, &bm);
             }
             (op.comps.clone(), d, b)
         });
-        AffineMaps { blocks: blocks.collect() }
+        AffineMaps {
+            blocks: blocks.collect(),
+        }
     }
 
     pub fn apply(&self, x: &mut Fields, n_complex: usize, noise: &mut Noise) {
@@ -73,7 +91,13 @@ pub struct Exact {
 
 impl Exact {
     pub fn new(ops: Vec<BlockOps>, ms: ModeSet, kt: f64, dt: f64, gaps: &[Gap]) -> Self {
-        let mut e = Exact { ops, ms, kt, dt, maps: BTreeMap::new() };
+        let mut e = Exact {
+            ops,
+            ms,
+            kt,
+            dt,
+            maps: BTreeMap::new(),
+        };
         for &g in gaps {
             let m = e.build(g);
             e.maps.insert(g, m);

@@ -4,7 +4,7 @@
 //! stationary variance 1/(1 - x/2) (EM) and (2 - x)/(2 - x + x^2/2) (Heun) times
 //! the exact one, x = rate*dt; both stable for x < 2.
 
-use super::{similar_symmetric, BlockOps, Fields, Gap, Integrator, PerMode};
+use super::{BlockOps, Fields, Gap, Integrator, PerMode, similar_symmetric};
 use crate::grid::ModeSet;
 use crate::linalg::MAX_DIM;
 use crate::noise::Noise;
@@ -40,17 +40,30 @@ impl Explicit {
                 let mut mdt = PerMode::new(dim, ms.len());
                 let mut g = PerMode::new(dim, ms.len());
                 for m in 0..ms.len() {
-                    let split = if ms.is_real(m) { 1.0 } else { std::f64::consts::FRAC_1_SQRT_2 };
+                    let split = if ms.is_real(m) {
+                        1.0
+                    } else {
+                        std::f64::consts::FRAC_1_SQRT_2
+                    };
                     let e = op.energy.get(m);
                     let l = op.mobility.get(m);
                     mdt.set(m, &l.mul(&e).scale(dt));
                     let (c, _) = similar_symmetric(&e, &l).expect("checked in block_ops");
                     g.set(m, &c.scale(split * (2.0 * kt * ms.area * dt).sqrt()));
                 }
-                BlockCoeffs { comps: op.comps.clone(), mdt, g }
+                BlockCoeffs {
+                    comps: op.comps.clone(),
+                    mdt,
+                    g,
+                }
             })
             .collect();
-        Explicit { scheme, n_complex: ms.n_complex, dt, blocks }
+        Explicit {
+            scheme,
+            n_complex: ms.n_complex,
+            dt,
+            blocks,
+        }
     }
 
     fn step(&self, x: &mut Fields, noise: &mut Noise) {
@@ -69,7 +82,10 @@ impl Explicit {
     fn step_scalar(&self, f: &mut [Complex64], mdt: &[f64], g: &[f64], noise: &mut Noise) {
         for (m, (z, (&a, &s))) in f.iter_mut().zip(mdt.iter().zip(g)).enumerate() {
             let real = m >= self.n_complex;
-            let eta = Complex64::new(s * noise.normal(), if real { 0.0 } else { s * noise.normal() });
+            let eta = Complex64::new(
+                s * noise.normal(),
+                if real { 0.0 } else { s * noise.normal() },
+            );
             let drift0 = -*z * a; // f(x) dt
             match self.scheme {
                 Scheme::EulerMaruyama => *z += drift0 + eta,
@@ -131,7 +147,11 @@ impl Explicit {
                 }
             }
             for (i, &c) in blk.comps.iter().enumerate() {
-                x.c[c][m] = if real { Complex64::new(new[i].re, 0.0) } else { new[i] };
+                x.c[c][m] = if real {
+                    Complex64::new(new[i].re, 0.0)
+                } else {
+                    new[i]
+                };
             }
         }
     }

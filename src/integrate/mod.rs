@@ -23,11 +23,15 @@ pub struct Fields {
 
 impl Fields {
     pub fn zeros(components: usize, modes: usize) -> Self {
-        Fields { c: vec![vec![Complex64::new(0.0, 0.0); modes]; components] }
+        Fields {
+            c: vec![vec![Complex64::new(0.0, 0.0); modes]; components],
+        }
     }
 
     pub fn all_finite(&self) -> bool {
-        self.c.iter().all(|f| f.iter().all(|z| z.re.is_finite() && z.im.is_finite()))
+        self.c
+            .iter()
+            .all(|f| f.iter().all(|z| z.re.is_finite() && z.im.is_finite()))
     }
 }
 
@@ -50,7 +54,10 @@ pub struct PerMode {
 
 impl PerMode {
     pub fn new(dim: usize, modes: usize) -> Self {
-        PerMode { dim, data: vec![0.0; dim * dim * modes] }
+        PerMode {
+            dim,
+            data: vec![0.0; dim * dim * modes],
+        }
     }
     pub fn get(&self, m: usize) -> Mat {
         let d = self.dim;
@@ -97,13 +104,21 @@ pub fn block_ops(model: &dyn Model, kin: &Kinetics, ms: &ModeSet) -> Result<Vec<
             })?;
             let (w, _) = k.1.sym_eigen();
             if !(w[0] > 0.0) || !w[dim - 1].is_finite() {
-                return Err(format!("mode k = {:?} (|q| = {:.4e}): relaxation rate {:.4e} is not positive and finite", ms.k[m], ms.q[m], w[0]));
+                return Err(format!(
+                    "mode k = {:?} (|q| = {:.4e}): relaxation rate {:.4e} is not positive and finite",
+                    ms.k[m], ms.q[m], w[0]
+                ));
             }
             rates[m * dim..(m + 1) * dim].copy_from_slice(&w[..dim]);
             energy.set(m, &e);
             mobility.set(m, &l);
         }
-        out.push(BlockOps { comps: blk.components.clone(), energy, mobility, rates });
+        out.push(BlockOps {
+            comps: blk.components.clone(),
+            energy,
+            mobility,
+            rates,
+        });
     }
     Ok(out)
 }
@@ -133,18 +148,35 @@ pub trait Integrator: Send + Sync {
 /// Apply x <- D x + B z for every mode of one block (the affine map shared by the
 /// exact integrator and by equilibrium draws). For complex modes the real and
 /// imaginary parts get independent normals and B already carries the 1/sqrt(2).
-pub fn apply_affine(x: &mut Fields, comps: &[usize], n_complex: usize, d: &PerMode, b: &PerMode, noise: &mut Noise) {
+pub fn apply_affine(
+    x: &mut Fields,
+    comps: &[usize],
+    n_complex: usize,
+    d: &PerMode,
+    b: &PerMode,
+    noise: &mut Noise,
+) {
     let dim = d.dim;
     if dim == 1 {
         let f = &mut x.c[comps[0]];
         let (fc, fr) = f.split_at_mut(n_complex);
         let (dc, dr) = d.data.split_at(n_complex);
         let (bc, br) = b.data.split_at(n_complex);
-        for ((z, &dd), &bb) in fc.iter_mut().zip(dc).zip(bc) {
-            let n1 = noise.normal();
-            let n2 = noise.normal();
-            z.re = z.re * dd + bb * n1;
-            z.im = z.im * dd + bb * n2;
+        // Normals in batches (stream order: re, im of each mode in turn).
+        const CHUNK: usize = 512;
+        for ((fc, dc), bc) in fc
+            .chunks_mut(CHUNK)
+            .zip(dc.chunks(CHUNK))
+            .zip(bc.chunks(CHUNK))
+        {
+            let len = fc.len();
+            let zn = &noise.batch(2 * len)[..2 * len];
+            let (dc, bc) = (&dc[..len], &bc[..len]);
+            for k in 0..len {
+                let z = &mut fc[k];
+                z.re = z.re * dc[k] + bc[k] * zn[2 * k];
+                z.im = z.im * dc[k] + bc[k] * zn[2 * k + 1];
+            }
         }
         for ((z, &dd), &bb) in fr.iter_mut().zip(dr).zip(br) {
             z.re = z.re * dd + bb * noise.normal();

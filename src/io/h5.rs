@@ -47,15 +47,27 @@ fn write_file(tmp: &Path, meta: &Meta, sections: &[Section]) -> Result<()> {
         for (name, data) in &s.datasets {
             match data {
                 Data::F64(v) => {
-                    let ds = g.new_dataset::<f64>().shape([v.len()]).create(name).map_err(&e)?;
+                    let ds = g
+                        .new_dataset::<f64>()
+                        .shape([v.len()])
+                        .create(name)
+                        .map_err(&e)?;
                     ds.write_raw(v).map_err(&e)?;
                 }
                 Data::F64x2(v, r, c) => {
-                    let ds = g.new_dataset::<f64>().shape([*r, *c]).create(name).map_err(&e)?;
+                    let ds = g
+                        .new_dataset::<f64>()
+                        .shape([*r, *c])
+                        .create(name)
+                        .map_err(&e)?;
                     ds.write_raw(v).map_err(&e)?;
                 }
                 Data::U64(v) => {
-                    let ds = g.new_dataset::<u64>().shape([v.len()]).create(name).map_err(&e)?;
+                    let ds = g
+                        .new_dataset::<u64>()
+                        .shape([v.len()])
+                        .create(name)
+                        .map_err(&e)?;
                     ds.write_raw(v).map_err(&e)?;
                 }
             }
@@ -73,7 +85,9 @@ fn write_file(tmp: &Path, meta: &Meta, sections: &[Section]) -> Result<()> {
 
 /// Read a float dataset and its shape (for tests and tools).
 pub fn read_f64(path: &Path, name: &str) -> Result<(Vec<f64>, Vec<usize>)> {
-    let e = |x: rust_hdf5::error::Hdf5Error| Error::runtime(format!("{}: cannot read {name}: {x}", path.display()));
+    let e = |x: rust_hdf5::error::Hdf5Error| {
+        Error::runtime(format!("{}: cannot read {name}: {x}", path.display()))
+    };
     let f = H5File::open(path).map_err(e)?;
     let ds = f.dataset(name).map_err(e)?;
     let shape = ds.shape();
@@ -82,7 +96,12 @@ pub fn read_f64(path: &Path, name: &str) -> Result<(Vec<f64>, Vec<usize>)> {
 
 /// Read a root string attribute.
 pub fn read_root_string(path: &Path, name: &str) -> Result<String> {
-    let e = |x: rust_hdf5::error::Hdf5Error| Error::runtime(format!("{}: cannot read attribute {name}: {x}", path.display()));
+    let e = |x: rust_hdf5::error::Hdf5Error| {
+        Error::runtime(format!(
+            "{}: cannot read attribute {name}: {x}",
+            path.display()
+        ))
+    };
     let f = H5File::open(path).map_err(e)?;
     f.attr_string(name).map_err(e)
 }

@@ -9,18 +9,26 @@ use std::path::{Path, PathBuf};
 /// Temporary sibling of `path`, renamed over it once complete, so a killed run
 /// never leaves a partial file at the result path.
 pub fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
 /// Refuse to overwrite without --force; create the parent folder.
 pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {
-        return Err(Error::input(format!("{}: output exists; pass --force to overwrite or --out to choose another file", path.display())));
+        return Err(Error::input(format!(
+            "{}: output exists; pass --force to overwrite or --out to choose another file",
+            path.display()
+        )));
     }
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|e| Error::runtime(format!("{}: cannot create folder: {e}", dir.display())))?;
+            std::fs::create_dir_all(dir).map_err(|e| {
+                Error::runtime(format!("{}: cannot create folder: {e}", dir.display()))
+            })?;
         }
     }
     Ok(())
@@ -31,11 +39,17 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
 pub fn probe_writable(path: &Path) -> Result<()> {
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|e| Error::runtime(format!("{}: cannot create the output folder: {e}", dir.display())))?;
+            std::fs::create_dir_all(dir).map_err(|e| {
+                Error::runtime(format!(
+                    "{}: cannot create the output folder: {e}",
+                    dir.display()
+                ))
+            })?;
         }
     }
     let tmp = temp_path(path);
-    std::fs::write(&tmp, b"").map_err(|e| Error::runtime(format!("{}: cannot write the output: {e}", path.display())))?;
+    std::fs::write(&tmp, b"")
+        .map_err(|e| Error::runtime(format!("{}: cannot write the output: {e}", path.display())))?;
     let _ = std::fs::remove_file(&tmp);
     Ok(())
 }
@@ -43,10 +57,16 @@ pub fn probe_writable(path: &Path) -> Result<()> {
 /// fsync a file and rename it into place.
 pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
     let io = |e: std::io::Error| Error::runtime(format!("{}: {e}", path.display()));
-    std::fs::File::open(tmp).and_then(|f| f.sync_all()).map_err(io)?;
+    std::fs::File::open(tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(io)?;
     std::fs::rename(tmp, path).map_err(io)?;
     if let Some(dir) = path.parent() {
-        let dir = if dir.as_os_str().is_empty() { Path::new(".") } else { dir };
+        let dir = if dir.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            dir
+        };
         if let Ok(d) = std::fs::File::open(dir) {
             let _ = d.sync_all();
         }
@@ -56,7 +76,10 @@ pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
 
 /// Current UTC time as ISO 8601.
 pub fn now_iso8601() -> String {
-    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
     let days = (secs / 86400) as i64;
     let rem = secs % 86400;
     // Civil date from days since 1970-01-01 (Howard Hinnant's algorithm).
@@ -69,7 +92,12 @@ pub fn now_iso8601() -> String {
     let d = doy - (153 * mp + 2) / 5 + 1;
     let m = if mp < 10 { mp + 3 } else { mp - 9 };
     let y = yoe + era * 400 + i64::from(m <= 2);
-    format!("{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z", rem / 3600, rem / 60 % 60, rem % 60)
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
 }
 
 /// Write a text file atomically (temporary name, fsync, rename).

@@ -15,7 +15,11 @@ pub struct ElasticSurface {
 
 impl ElasticSurface {
     pub fn from_scene(s: &Scene) -> Self {
-        ElasticSurface { kappa: s.membrane.kappa, tension: s.membrane.tension, kt: s.membrane.kt }
+        ElasticSurface {
+            kappa: s.membrane.kappa,
+            tension: s.membrane.tension,
+            kt: s.membrane.kt,
+        }
     }
     fn e(&self, q: f64) -> f64 {
         let q2 = q * q;
@@ -31,7 +35,9 @@ impl Model for ElasticSurface {
         &["h"]
     }
     fn blocks(&self) -> Vec<Block> {
-        vec![Block { components: vec![0] }]
+        vec![Block {
+            components: vec![0],
+        }]
     }
     fn kt(&self) -> f64 {
         self.kt
@@ -49,7 +55,10 @@ impl Model for ElasticSurface {
         let lam = match *kin {
             Kinetics::Rouse { friction } => 1.0 / friction,
             Kinetics::Zimm { viscosity } => 1.0 / (4.0 * viscosity * q),
-            Kinetics::Crossover { friction, viscosity } => 1.0 / friction + 1.0 / (4.0 * viscosity * q),
+            Kinetics::Crossover {
+                friction,
+                viscosity,
+            } => 1.0 / friction + 1.0 / (4.0 * viscosity * q),
         };
         vec![lam * (self.kappa * q.powi(4) + self.tension * q * q)]
     }
@@ -62,7 +71,10 @@ impl Model for ElasticSurface {
             self.kappa, self.tension, self.kt
         )];
         if self.tension > 0.0 {
-            v.push(format!("tension crossover q_sigma = sqrt(sigma/kappa) = {:.4e}", (self.tension / self.kappa).sqrt()));
+            v.push(format!(
+                "tension crossover q_sigma = sqrt(sigma/kappa) = {:.4e}",
+                (self.tension / self.kappa).sqrt()
+            ));
         }
         v
     }

@@ -27,7 +27,15 @@ pub struct BlockedSeries {
 
 impl BlockedSeries {
     pub fn new(dim: usize, block_len: u64) -> Self {
-        BlockedSeries { dim, block_len: block_len.max(1), max_blocks: MAX_BLOCKS, cur: vec![0.0; dim], cur_n: 0, sums: Vec::new(), counts: Vec::new() }
+        BlockedSeries {
+            dim,
+            block_len: block_len.max(1),
+            max_blocks: MAX_BLOCKS,
+            cur: vec![0.0; dim],
+            cur_n: 0,
+            sums: Vec::new(),
+            counts: Vec::new(),
+        }
     }
 
     /// Add one sample (a vector of `dim` numbers).
@@ -71,7 +79,10 @@ impl BlockedSeries {
     /// Append another (finished) series' blocks after this one's.
     pub fn merge(&mut self, other: &BlockedSeries) {
         assert_eq!(self.dim, other.dim);
-        assert!(self.cur_n == 0 && other.cur_n == 0, "merge finished series only");
+        assert!(
+            self.cur_n == 0 && other.cur_n == 0,
+            "merge finished series only"
+        );
         self.sums.extend_from_slice(&other.sums);
         self.counts.extend_from_slice(&other.counts);
         while self.counts.len() > self.max_blocks.max(2) {
@@ -112,7 +123,10 @@ impl BlockedSeries {
     fn totals(&self) -> (Vec<f64>, u64) {
         let mut t = vec![0.0; self.dim];
         for k in 0..self.counts.len() {
-            for (a, b) in t.iter_mut().zip(&self.sums[k * self.dim..(k + 1) * self.dim]) {
+            for (a, b) in t
+                .iter_mut()
+                .zip(&self.sums[k * self.dim..(k + 1) * self.dim])
+            {
                 *a += b;
             }
         }
@@ -138,7 +152,11 @@ impl BlockedSeries {
         let mut loo = vec![0.0; self.dim];
         for k in 0..nb {
             let nk = (n - self.counts[k]) as f64;
-            for ((l, a), b) in loo.iter_mut().zip(&t).zip(&self.sums[k * self.dim..(k + 1) * self.dim]) {
+            for ((l, a), b) in loo
+                .iter_mut()
+                .zip(&t)
+                .zip(&self.sums[k * self.dim..(k + 1) * self.dim])
+            {
                 *l = (a - b) / nk;
             }
             thetas.push(f(&loo));

@@ -1,7 +1,10 @@
 //! Time correlation C(q,t) = <x_q(t) x_q^*(0)>/A per bin, averaged over modes,
 //! time origins and replicas, with a fitted relaxation rate per bin.
 
-use super::{bin_factors, block_len_for, fit_rate, rows_to_show, z_stats, Accumulator, Data, ObserverSpec, Section, SeriesSet, BLOCK_BUDGET};
+use super::{
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, bin_factors, block_len_for,
+    fit_rate, rows_to_show, z_stats,
+};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::Fields;
 use num_complex::Complex64;
@@ -62,12 +65,21 @@ impl CorrelationSpec {
                 if !(row[1] >= (-3.0f64).exp() * row[0]) {
                     return 0;
                 }
-                row.iter().rposition(|&v| v >= (-2.0f64).exp() * row[0]).unwrap_or(0).max(1)
+                row.iter()
+                    .rposition(|&v| v >= (-2.0f64).exp() * row[0])
+                    .unwrap_or(0)
+                    .max(1)
             })
             .collect();
         let closed_form = bins.average(mode_rate);
         let rate_theory = (0..bins.len())
-            .map(|b| if window[b] == 0 { closed_form[b] } else { fit_rate(&th[b * nl..(b + 1) * nl], dt_lag, window[b]) })
+            .map(|b| {
+                if window[b] == 0 {
+                    closed_form[b]
+                } else {
+                    fit_rate(&th[b * nl..(b + 1) * nl], dt_lag, window[b])
+                }
+            })
             .collect();
         // A block must span many correlation times and many lag windows.
         let samples = n_obs.saturating_sub(max_lag as u64);
@@ -75,7 +87,9 @@ impl CorrelationSpec {
             .iter()
             .map(|f| block_len_for(f * f, samples, 256).max((4 * nl as u64).min(samples.max(1))))
             .collect();
-        let tracked = (0..ms.len() as u32).filter(|&m| window[bins.bin_of[m as usize] as usize] > 0).collect();
+        let tracked = (0..ms.len() as u32)
+            .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0)
+            .collect();
         CorrelationSpec {
             tracked,
             component,
@@ -129,8 +143,18 @@ impl Accumulator for CorrelationAcc<'_> {
                 self.buf[bin * nl + l] += a.re * b.re + a.im * b.im;
             }
         }
-        for (bin, (&np, part)) in spec.bins.packed.iter().zip(&mut self.series.parts).enumerate() {
-            let norm = if spec.window[bin] > 0 { 1.0 / (np as f64 * spec.area) } else { f64::NAN };
+        for (bin, (&np, part)) in spec
+            .bins
+            .packed
+            .iter()
+            .zip(&mut self.series.parts)
+            .enumerate()
+        {
+            let norm = if spec.window[bin] > 0 {
+                1.0 / (np as f64 * spec.area)
+            } else {
+                f64::NAN
+            };
             let row = &mut self.buf[bin * nl..(bin + 1) * nl];
             row.iter_mut().for_each(|v| *v *= norm);
             part.push(row);
@@ -184,16 +208,32 @@ impl ObserverSpec for CorrelationSpec {
             }
         }
         let (bmin, bmax) = series.block_range();
-        let z: Vec<f64> = rate.iter().zip(&rate_err).zip(&self.rate_theory).map(|((r, e), t)| (r - t) / e).collect();
-        let zc: Vec<f64> = c.iter().zip(&c_err).zip(&self.theory).map(|((m, e), t)| (m - t) / e).collect();
+        let z: Vec<f64> = rate
+            .iter()
+            .zip(&rate_err)
+            .zip(&self.rate_theory)
+            .map(|((r, e), t)| (r - t) / e)
+            .collect();
+        let zc: Vec<f64> = c
+            .iter()
+            .zip(&c_err)
+            .zip(&self.theory)
+            .map(|((m, e), t)| (m - t) / e)
+            .collect();
         let mut sec = self.theory();
         sec.datasets.push(("C".into(), Data::F64x2(c, nb, nl)));
-        sec.datasets.push(("C_err".into(), Data::F64x2(c_err, nb, nl)));
+        sec.datasets
+            .push(("C_err".into(), Data::F64x2(c_err, nb, nl)));
         sec.datasets.push(("rate".into(), Data::F64(rate.clone())));
-        sec.datasets.push(("rate_err".into(), Data::F64(rate_err.clone())));
+        sec.datasets
+            .push(("rate_err".into(), Data::F64(rate_err.clone())));
         sec.datasets.push(("rate_z".into(), Data::F64(z.clone())));
-        sec.datasets.push(("blocks".into(), Data::U64(series.parts.iter().map(|p| p.n_blocks() as u64).collect())));
-        sec.datasets.push(("block_len".into(), Data::U64(self.block_len.clone())));
+        sec.datasets.push((
+            "blocks".into(),
+            Data::U64(series.parts.iter().map(|p| p.n_blocks() as u64).collect()),
+        ));
+        sec.datasets
+            .push(("block_len".into(), Data::U64(self.block_len.clone())));
         let (nz, chi2, rms) = z_stats(&z);
         let (nzc, chi2c, _) = z_stats(&zc);
         sec.attrs.push(("rate_chi2".into(), chi2));
@@ -207,8 +247,14 @@ impl ObserverSpec for CorrelationSpec {
             c = self.component_name
         );
         let resolved: Vec<usize> = (0..nb).filter(|&b| self.window[b] > 0).collect();
-        r += &format!("{:>12} {:>12} {:>11} {:>12} {:>7} {:>5}\n", "q", "rate", "rate_err", "rate_theory", "z", "lags");
-        for i in rows_to_show(resolved.len(), 24).into_iter().map(|k| resolved[k]) {
+        r += &format!(
+            "{:>12} {:>12} {:>11} {:>12} {:>7} {:>5}\n",
+            "q", "rate", "rate_err", "rate_theory", "z", "lags"
+        );
+        for i in rows_to_show(resolved.len(), 24)
+            .into_iter()
+            .map(|k| resolved[k])
+        {
             r += &format!(
                 "{:>12.5e} {:>12.5e} {:>11.3e} {:>12.5e} {:>7.2} {:>5}\n",
                 self.bins.q[i], rate[i], rate_err[i], self.rate_theory[i], z[i], self.window[i]
@@ -228,9 +274,15 @@ impl ObserverSpec for CorrelationSpec {
                 self.dt_lag
             );
         }
-        let bmin_resolved = resolved.iter().map(|&b| series.parts[b].n_blocks()).min().unwrap_or(0);
+        let bmin_resolved = resolved
+            .iter()
+            .map(|&b| series.parts[b].n_blocks())
+            .min()
+            .unwrap_or(0);
         if bmin_resolved < 30 {
-            r += &format!("  warning: the slowest bins' error bars rest on only {bmin_resolved} blocks; run longer or more replicas\n");
+            r += &format!(
+                "  warning: the slowest bins' error bars rest on only {bmin_resolved} blocks; run longer or more replicas\n"
+            );
         }
         sec.report = r;
         sec.z.push(("rate".into(), z));
@@ -240,14 +292,28 @@ impl ObserverSpec for CorrelationSpec {
     fn theory(&self) -> Section {
         let nl = self.lags();
         let mut sec = Section::new("correlation");
-        sec.datasets.push(("t".into(), Data::F64((0..nl).map(|l| l as f64 * self.dt_lag).collect())));
-        sec.datasets.push(("q".into(), Data::F64(self.bins.q.clone())));
-        sec.datasets.push(("modes".into(), Data::U64(self.bins.modes.clone())));
-        sec.datasets.push(("C_theory".into(), Data::F64x2(self.theory.clone(), self.bins.len(), nl)));
-        sec.datasets.push(("rate_theory".into(), Data::F64(self.rate_theory.clone())));
-        sec.datasets.push(("fit_lags".into(), Data::U64(self.window.iter().map(|&w| w as u64).collect())));
-        sec.string_attrs.push(("bins".into(), self.bins_doc.clone()));
-        sec.string_attrs.push(("component".into(), self.component_name.clone()));
+        sec.datasets.push((
+            "t".into(),
+            Data::F64((0..nl).map(|l| l as f64 * self.dt_lag).collect()),
+        ));
+        sec.datasets
+            .push(("q".into(), Data::F64(self.bins.q.clone())));
+        sec.datasets
+            .push(("modes".into(), Data::U64(self.bins.modes.clone())));
+        sec.datasets.push((
+            "C_theory".into(),
+            Data::F64x2(self.theory.clone(), self.bins.len(), nl),
+        ));
+        sec.datasets
+            .push(("rate_theory".into(), Data::F64(self.rate_theory.clone())));
+        sec.datasets.push((
+            "fit_lags".into(),
+            Data::U64(self.window.iter().map(|&w| w as u64).collect()),
+        ));
+        sec.string_attrs
+            .push(("bins".into(), self.bins_doc.clone()));
+        sec.string_attrs
+            .push(("component".into(), self.component_name.clone()));
         sec.string_attrs.push((
             "rate_fit".into(),
             "least-squares slope of ln C over lags 0..fit_lags, the lags where theory C(t)/C(0) >= exp(-2); rate_theory is the same fit of C_theory; fit_lags = 0 (rate and C NaN, not measured; rate_theory the bin-averaged closed-form rate) where theory falls below exp(-3) within one lag: unresolved, observe more often".into(),

@@ -33,13 +33,23 @@ pub struct Section {
 
 impl Section {
     pub fn new(group: &str) -> Self {
-        Section { group: group.into(), datasets: vec![], attrs: vec![], string_attrs: vec![], report: String::new(), z: vec![] }
+        Section {
+            group: group.into(),
+            datasets: vec![],
+            attrs: vec![],
+            string_attrs: vec![],
+            report: String::new(),
+            z: vec![],
+        }
     }
     pub fn f64(&self, name: &str) -> Option<&[f64]> {
-        self.datasets.iter().find(|(n, _)| n == name).and_then(|(_, d)| match d {
-            Data::F64(v) | Data::F64x2(v, _, _) => Some(v.as_slice()),
-            _ => None,
-        })
+        self.datasets
+            .iter()
+            .find(|(n, _)| n == name)
+            .and_then(|(_, d)| match d {
+                Data::F64(v) | Data::F64x2(v, _, _) => Some(v.as_slice()),
+                _ => None,
+            })
     }
 }
 
@@ -72,7 +82,15 @@ pub fn z_stats(z: &[f64]) -> (usize, f64, f64) {
     let good: Vec<f64> = z.iter().copied().filter(|x| x.is_finite()).collect();
     let chi2: f64 = good.iter().map(|x| x * x).sum();
     let n = good.len();
-    (n, chi2, if n > 0 { (chi2 / n as f64).sqrt() } else { f64::NAN })
+    (
+        n,
+        chi2,
+        if n > 0 {
+            (chi2 / n as f64).sqrt()
+        } else {
+            f64::NAN
+        },
+    )
 }
 
 /// Rows to print of a long table: all if few, else evenly spaced ones.
@@ -99,13 +117,24 @@ pub fn block_len_for(factor: f64, n_obs: u64, per_replica_cap: u64) -> u64 {
     };
     let want = (20.0 * tau).ceil().max(1.0);
     let cap_len = n_obs.div_ceil(per_replica_cap.max(1)).max(1);
-    let len = if want.is_finite() { (want as u64).max(cap_len) } else { n_obs.max(1) };
+    let len = if want.is_finite() {
+        (want as u64).max(cap_len)
+    } else {
+        n_obs.max(1)
+    };
     len.min(n_obs.max(1))
 }
 
 /// Per-bin worst (largest) per-observation amplitude factor of the member modes.
 pub fn bin_factors(bins: &crate::grid::Binning, factor_of_mode: &dyn Fn(usize) -> f64) -> Vec<f64> {
-    bins.members.iter().map(|mm| mm.iter().map(|&m| factor_of_mode(m as usize)).fold(0.0, f64::max)).collect()
+    bins.members
+        .iter()
+        .map(|mm| {
+            mm.iter()
+                .map(|&m| factor_of_mode(m as usize))
+                .fold(0.0, f64::max)
+        })
+        .collect()
 }
 
 /// Numbers all of one observer's stored blocks may hold (about 128 MiB).

@@ -18,7 +18,9 @@ pub fn plan(text: &str, overrides: &[&str]) -> Plan {
 }
 
 pub fn run_plan(p: &Plan) -> Vec<Section> {
-    ensemble::run(p, 0..p.scene.run.replicas, &ProgressBar::hidden()).unwrap_or_else(|e| panic!("run: {e}")).sections
+    ensemble::run(p, 0..p.scene.run.replicas, &ProgressBar::hidden())
+        .unwrap_or_else(|e| panic!("run: {e}"))
+        .sections
 }
 
 pub fn run(text: &str, overrides: &[&str]) -> Vec<Section> {
@@ -26,16 +28,25 @@ pub fn run(text: &str, overrides: &[&str]) -> Vec<Section> {
 }
 
 pub fn section<'a>(secs: &'a [Section], group: &str) -> &'a Section {
-    secs.iter().find(|s| s.group == group).unwrap_or_else(|| panic!("no section {group}"))
+    secs.iter()
+        .find(|s| s.group == group)
+        .unwrap_or_else(|| panic!("no section {group}"))
 }
 
 pub fn data<'a>(sec: &'a Section, name: &str) -> &'a [f64] {
-    sec.f64(name).unwrap_or_else(|| panic!("no dataset {name} in {}", sec.group))
+    sec.f64(name)
+        .unwrap_or_else(|| panic!("no dataset {name} in {}", sec.group))
 }
 
 /// z-scores of measured vs expected with errors, skipping non-finite entries.
 pub fn zscores(measured: &[f64], err: &[f64], expected: &[f64]) -> Vec<f64> {
-    measured.iter().zip(err).zip(expected).map(|((m, e), t)| (m - t) / e).filter(|z| z.is_finite()).collect()
+    measured
+        .iter()
+        .zip(err)
+        .zip(expected)
+        .map(|((m, e), t)| (m - t) / e)
+        .filter(|z| z.is_finite())
+        .collect()
 }
 
 /// Wilson–Hilferty normal deviate of a chi-square with k degrees of freedom.
@@ -64,18 +75,34 @@ pub fn assert_consistent(z: &[f64], label: &str) {
     let (k, c, rms, d) = chi2(z);
     eprintln!("{label}: {k} bins, chi2 = {c:.1}, rms z = {rms:.3}, WH deviate = {d:.2}");
     assert!(k >= 3, "{label}: only {k} finite z-scores");
-    assert!(d.abs() < 4.0, "{label}: chi2 = {c:.1} for {k} bins is inconsistent with theory (deviate {d:.2})");
+    assert!(
+        d.abs() < 4.0,
+        "{label}: chi2 = {c:.1} for {k} bins is inconsistent with theory (deviate {d:.2})"
+    );
 }
 
 pub fn assert_inconsistent(z: &[f64], label: &str) {
     let (k, c, rms, d) = chi2(z);
-    eprintln!("{label} (must fail): {k} bins, chi2 = {c:.1}, rms z = {rms:.3}, WH deviate = {d:.2}");
-    assert!(d > 4.0, "{label}: a deliberate error went undetected (chi2 = {c:.1} for {k} bins)");
+    eprintln!(
+        "{label} (must fail): {k} bins, chi2 = {c:.1}, rms z = {rms:.3}, WH deviate = {d:.2}"
+    );
+    assert!(
+        d > 4.0,
+        "{label}: a deliberate error went undetected (chi2 = {c:.1} for {k} bins)"
+    );
 }
 
 /// A small Helfrich scene; `dynamics` is the [dynamics] body, `observe` the
 /// observer tables.
-pub fn helfrich(n: usize, length: f64, kappa: f64, tension: f64, dynamics: &str, run: &str, observe: &str) -> String {
+pub fn helfrich(
+    n: usize,
+    length: f64,
+    kappa: f64,
+    tension: f64,
+    dynamics: &str,
+    run: &str,
+    observe: &str,
+) -> String {
     format!(
         "[membrane]\nmodel = \"elastic-surface\"\nkappa = {kappa:e}\ntension = {tension:e}\n\n[box]\nn = {n}\nlength = {length:e}\n\n[dynamics]\n{dynamics}\n\n[run]\n{run}\n\n{observe}\n"
     )
