@@ -140,14 +140,8 @@ pub fn meta(plan: &Plan, replicas: std::ops::Range<u64>) -> Meta {
 fn run(a: &SceneArgs, out: Option<PathBuf>, quiet: bool, force: bool) -> Result<()> {
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, ""));
-    if path.exists() && !force {
-        return Err(Error::input(format!(
-            "{}: output exists; pass --force to overwrite or --out to choose another file",
-            path.display()
-        )));
-    }
     let reps = 0..plan.scene.run.replicas;
-    crate::io::probe_writable(&path)?;
+    crate::io::prepare_output(&path, force)?;
     let total = plan.scene.run.steps.saturating_mul(plan.scene.run.replicas);
     let pb = if quiet {
         ProgressBar::hidden()
@@ -189,13 +183,7 @@ fn run(a: &SceneArgs, out: Option<PathBuf>, quiet: bool, force: bool) -> Result<
 fn theory(a: &SceneArgs, out: Option<PathBuf>, force: bool) -> Result<()> {
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, "-theory"));
-    if path.exists() && !force {
-        return Err(Error::input(format!(
-            "{}: output exists; pass --force to overwrite or --out to choose another file",
-            path.display()
-        )));
-    }
-    crate::io::probe_writable(&path)?;
+    crate::io::prepare_output(&path, force)?;
     let sections: Vec<_> = plan.observers.iter().map(|o| o.theory()).collect();
     let reps = 0..plan.scene.run.replicas;
     h5::write(&path, &meta(&plan, reps), &sections, force)?;

@@ -90,12 +90,7 @@ fn spectrum_matches_theory_zimm_and_rouse_with_and_without_tension() {
         all.extend(z);
     }
     // Calibrated error bars: the spread of z over all bins is about one.
-    let (_, _, rms, _) = chi2(&all);
-    assert!(
-        (0.7..1.3).contains(&rms),
-        "rms z over {} bins = {rms:.3}",
-        all.len()
-    );
+    assert_calibrated(&all, "S(q), all scenes");
 }
 
 #[test]
@@ -129,12 +124,7 @@ fn relaxation_rates_match_theory_rouse_zimm_crossover() {
         assert_consistent(&zc, &format!("C(q, t_mid) {label}"));
         all.extend(z);
     }
-    let (_, _, rms, _) = chi2(&all);
-    assert!(
-        (0.7..1.3).contains(&rms),
-        "rms z of rates over {} bins = {rms:.3}",
-        all.len()
-    );
+    assert_calibrated(&all, "rates, all scenes");
 }
 
 #[test]

@@ -16,7 +16,8 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
-/// Refuse to overwrite without --force; create the parent folder.
+/// Before a run, not after it: refuse to overwrite without --force, create the
+/// output's folder, and check that a file can be written there.
 pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {
         return Err(Error::input(format!(
@@ -24,19 +25,6 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
             path.display()
         )));
     }
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|e| {
-                Error::runtime(format!("{}: cannot create folder: {e}", dir.display()))
-            })?;
-        }
-    }
-    Ok(())
-}
-
-/// Fail before a long run, not after it, if the output's folder cannot be
-/// created or written: creates the folder and a temporary file, then removes it.
-pub fn probe_writable(path: &Path) -> Result<()> {
     if let Some(dir) = path.parent() {
         if !dir.as_os_str().is_empty() {
             std::fs::create_dir_all(dir).map_err(|e| {

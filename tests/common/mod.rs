@@ -107,3 +107,12 @@ pub fn helfrich(
         "[membrane]\nmodel = \"elastic-surface\"\nkappa = {kappa:e}\ntension = {tension:e}\n\n[box]\nn = {n}\nlength = {length:e}\n\n[dynamics]\n{dynamics}\n\n[run]\n{run}\n\n{observe}\n"
     )
 }
+
+/// Calibrated error bars: the rms of z over many bins lies in [0.7, 1.3].
+pub fn assert_calibrated(z: &[f64], label: &str) {
+    let (k, _, rms, _) = chi2(z);
+    assert!(
+        (0.7..1.3).contains(&rms),
+        "{label}: rms z over {k} bins = {rms:.3}"
+    );
+}
