@@ -14,6 +14,7 @@ import numpy as np
 ROOT_ATTRS = ["flicker_version", "scene", "seed", "replicas", "created"]
 SPECTRUM = ["q", "S", "S_err", "S_theory", "modes"]
 CORRELATION = ["t", "q", "C", "C_err", "C_theory", "rate", "rate_err", "rate_theory"]
+MSD = ["t", "dh2", "dh2_err", "dh2_theory"]
 
 
 def main(path, theory_only):
@@ -59,6 +60,14 @@ def main(path, theory_only):
                 for n in ["C", "C_err", "C_theory"]:
                     if n in g and g[n].shape != (nq, nt):
                         bad.append(f"/correlation/{n} has shape {g[n].shape}, want {(nq, nt)}")
+        if "msd" in f:
+            g = f["msd"]
+            names = ["t", "dh2_theory"] if theory_only else MSD
+            for n in names:
+                if n not in g:
+                    bad.append(f"/msd/{n} missing")
+                elif g[n].shape != g["t"].shape:
+                    bad.append(f"/msd/{n} has shape {g[n].shape}, want {g['t'].shape}")
     for b in bad:
         print(f"{path}: {b}")
     return 1 if bad else 0

@@ -117,7 +117,7 @@ impl Plan {
         let avail = available_memory();
         if mem as f64 > 0.8 * avail as f64 {
             return Err(Error::input(format!(
-                "{}: box.n = {} needs about {:.1} GiB (fields, coefficients, correlation history), more than 80% of this machine's {:.1} GiB: lower box.n or observe.correlation.max_lag",
+                "{}: box.n = {} needs about {:.1} GiB (fields, coefficients, correlation history), more than 80% of this machine's {:.1} GiB: lower box.n or the observers' max_lag",
                 scene.file,
                 scene.box_.n,
                 mem as f64 / 2f64.powi(30),
@@ -147,7 +147,7 @@ impl Plan {
             }
         }
         let mut notes = Vec::new();
-        let dynamic = scene.observe.correlation.is_some();
+        let dynamic = scene.observe.dynamic();
         let kind = scene.dynamics.integrator;
         let stepping = match kind {
             IntegratorKind::Exact if dynamic => Stepping::Jump,
@@ -276,6 +276,25 @@ impl Plan {
                 &factor_for(cs.every),
                 n_obs,
                 bins_doc(cs.bins, &ms),
+            )));
+        }
+        if let Some(md) = &scene.observe.msd {
+            let n_obs = scene.run.steps / md.every;
+            let m = model.as_ref();
+            let corr = |k: usize, t: f64| m.correlation_theory(c, ms.q[k], t, &kinetics);
+            let f = factor_for(md.every);
+            let slowest_factor = (0..ms.len()).map(&f).fold(0.0, f64::max);
+            observers.push(Box::new(crate::observe::msd::MsdSpec::new(
+                c,
+                cname,
+                md.every,
+                md.max_lag as usize,
+                dt,
+                &ms,
+                corr,
+                m.msd_asymptote(&kinetics),
+                slowest_factor,
+                n_obs,
             )));
         }
         Ok(Plan {
@@ -445,6 +464,9 @@ fn observer_everys(s: &Scene) -> Vec<u64> {
     if let Some(c) = &s.observe.correlation {
         v.push(c.every);
     }
+    if let Some(m) = &s.observe.msd {
+        v.push(m.every);
+    }
     v
 }
 
@@ -462,12 +484,12 @@ pub fn memory_estimate(s: &Scene, components: usize, threads: usize) -> u64 {
     let modes = n * n / 2 + 2;
     let comps = components as u64;
     let tables = 8 * modes * comps * comps * 6;
-    let history = s
-        .observe
-        .correlation
-        .as_ref()
-        .map(|c| (c.max_lag + 1) * modes * 16)
-        .unwrap_or(0);
+    let lags = |m: Option<u64>| {
+        m.map(|l| l.saturating_add(1).saturating_mul(modes * 16))
+            .unwrap_or(0)
+    };
+    let history = lags(s.observe.correlation.as_ref().map(|c| c.max_lag))
+        + lags(s.observe.msd.as_ref().map(|m| m.max_lag));
     let in_flight = (threads as u64).min(s.run.replicas).max(1);
     tables + in_flight * (comps * modes * 16 + history)
 }

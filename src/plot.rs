@@ -6,6 +6,7 @@ use crate::observe::Section;
 
 struct Panel<'a> {
     title: &'a str,
+    xlabel: &'a str,
     ylabel: &'a str,
     q: &'a [f64],
     y: &'a [f64],
@@ -90,9 +91,10 @@ fn panel(p: &Panel, x0: f64) -> String {
         );
     }
     s += &format!(
-        "<text x='{}' y='{}' font-size='12' text-anchor='middle'>q</text>\n",
+        "<text x='{}' y='{}' font-size='12' text-anchor='middle'>{}</text>\n",
         x0 + M.0 + pw / 2.0,
-        H - 12.0
+        H - 12.0,
+        esc(p.xlabel)
     );
     s += &format!(
         "<text x='{}' y='{}' font-size='12' text-anchor='middle' transform='rotate(-90 {} {})'>{}</text>\n",
@@ -126,43 +128,61 @@ fn panel(p: &Panel, x0: f64) -> String {
     s
 }
 
-/// SVG of the spectrum and rate sections (whichever are present).
+/// What each known section draws: (group, title, x, y, y error, theory, x label, y label).
+const PANELS: &[(&str, &str, &str, &str, &str, &str, &str, &str)] = &[
+    (
+        "spectrum",
+        "static spectrum",
+        "q",
+        "S",
+        "S_err",
+        "S_theory",
+        "q",
+        "S(q) = <|h_q|^2>/A",
+    ),
+    (
+        "correlation",
+        "relaxation rate",
+        "q",
+        "rate",
+        "rate_err",
+        "rate_theory",
+        "q",
+        "Gamma(q)",
+    ),
+    (
+        "msd",
+        "height mean-square displacement",
+        "t",
+        "dh2",
+        "dh2_err",
+        "dh2_theory",
+        "t",
+        "<dh^2(t)>",
+    ),
+];
+
+/// SVG of the spectrum, rate and MSD sections (whichever are present).
 pub fn figure(sections: &[Section], title: &str) -> String {
     let mut panels = Vec::new();
     for sec in sections {
-        let (Some(q), name) = (sec.f64("q"), sec.group.as_str()) else {
-            continue;
-        };
-        match name {
-            "spectrum" => {
-                if let (Some(y), Some(e), Some(t)) =
-                    (sec.f64("S"), sec.f64("S_err"), sec.f64("S_theory"))
-                {
-                    panels.push(Panel {
-                        title: "static spectrum",
-                        ylabel: "S(q) = <|h_q|^2>/A",
-                        q,
-                        y,
-                        err: e,
-                        theory: t,
-                    });
-                }
+        for &(group, ptitle, x, y, e, t, xlabel, ylabel) in PANELS {
+            if sec.group != group {
+                continue;
             }
-            "correlation" => {
-                if let (Some(y), Some(e), Some(t)) =
-                    (sec.f64("rate"), sec.f64("rate_err"), sec.f64("rate_theory"))
-                {
-                    panels.push(Panel {
-                        title: "relaxation rate",
-                        ylabel: "Gamma(q)",
-                        q,
-                        y,
-                        err: e,
-                        theory: t,
-                    });
-                }
+            if let (Some(q), Some(y), Some(err), Some(theory)) =
+                (sec.f64(x), sec.f64(y), sec.f64(e), sec.f64(t))
+            {
+                panels.push(Panel {
+                    title: ptitle,
+                    xlabel,
+                    ylabel,
+                    q,
+                    y,
+                    err,
+                    theory,
+                });
             }
-            _ => {}
         }
     }
     let width = W * panels.len().max(1) as f64;

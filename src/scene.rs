@@ -124,10 +124,25 @@ pub struct CorrelationSpec {
     pub bins: Bins,
 }
 
+/// Height mean-square displacement of a membrane point.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MsdSpec {
+    pub every: u64,
+    pub max_lag: u64,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observe {
     pub spectrum: Option<SpectrumSpec>,
     pub correlation: Option<CorrelationSpec>,
+    pub msd: Option<MsdSpec>,
+}
+
+impl Observe {
+    /// Whether any observer needs the trajectory (time correlations).
+    pub fn dynamic(&self) -> bool {
+        self.correlation.is_some() || self.msd.is_some()
+    }
 }
 
 /// A validated scene. `resolved` is the TOML text of every key with defaults filled
@@ -234,6 +249,8 @@ const SCHEMA: &[&str] = &[
     "observe.correlation.every",
     "observe.correlation.max_lag",
     "observe.correlation.bins",
+    "observe.msd.every",
+    "observe.msd.max_lag",
 ];
 
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
@@ -514,6 +531,26 @@ impl Reader<'_> {
         }
     }
 
+    /// `TABLE.every` and `TABLE.max_lag` of a lagged observer: at least one time
+    /// origin must fit in the run, (max_lag + 1) * every <= run.steps.
+    fn lagged(&self, table: &str, steps: u64) -> Result<(u64, u64)> {
+        let every = self.u64(&format!("{table}.every"), Some(1), 1, steps, "")?;
+        let key = format!("{table}.max_lag");
+        let max_lag = self.u64(&key, None, 1, 1_000_000, "number of lags, in observations")?;
+        if max_lag.saturating_add(1).saturating_mul(every) > steps {
+            let v = self.lookup(&key).unwrap();
+            return Err(self.bad(
+                &key,
+                v,
+                &format!(
+                    "at most run.steps/every - 1 = {} so that at least one time origin fits",
+                    (steps / every).saturating_sub(1)
+                ),
+            ));
+        }
+        Ok((every, max_lag))
+    }
+
     fn bins(&self, path: &str, default: Bins) -> Result<Bins> {
         let what = "\"distinct\" or a number of radial shells (integer in [1, 100000])";
         match self.get(path) {
@@ -594,13 +631,15 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     for t in ["membrane", "box", "dynamics", "run", "observe"] {
         r.has_table(t)?;
     }
+    // One model so far; each later model adds its name here and a ModelKind.
     let model = match r.choice(
         "membrane.model",
         &["elastic-surface"],
         Some("elastic-surface"),
         "the membrane model",
     )? {
-        _ => ModelKind::ElasticSurface,
+        "elastic-surface" => ModelKind::ElasticSurface,
+        other => unreachable!("choice() returned {other}, which is not in its list"),
     };
     let kappa = r.f64(
         "membrane.kappa",
@@ -742,25 +781,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         None
     };
     let correlation = if r.has_table("observe.correlation")? {
-        let every = r.u64("observe.correlation.every", Some(1), 1, steps, "")?;
-        let max_lag = r.u64(
-            "observe.correlation.max_lag",
-            None,
-            1,
-            1_000_000,
-            "number of lags, in observations",
-        )?;
-        if max_lag.saturating_add(1).saturating_mul(every) > steps {
-            let v = r.lookup("observe.correlation.max_lag").unwrap();
-            return Err(r.bad(
-                "observe.correlation.max_lag",
-                v,
-                &format!(
-                    "at most run.steps/every - 1 = {} so that at least one time origin fits",
-                    (steps / every).saturating_sub(1)
-                ),
-            ));
-        }
+        let (every, max_lag) = r.lagged("observe.correlation", steps)?;
         let default_bins = spectrum.as_ref().map(|s| s.bins).unwrap_or(Bins::Distinct);
         let bins = r.bins("observe.correlation.bins", default_bins)?;
         Some(CorrelationSpec {
@@ -771,15 +792,22 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     } else {
         None
     };
-    if spectrum.is_none() && correlation.is_none() {
+    let msd = if r.has_table("observe.msd")? {
+        let (every, max_lag) = r.lagged("observe.msd", steps)?;
+        Some(MsdSpec { every, max_lag })
+    } else {
+        None
+    };
+    if spectrum.is_none() && correlation.is_none() && msd.is_none() {
         return Err(Error::input(format!(
-            "{}: nothing to observe: add [observe.spectrum] and/or [observe.correlation]",
+            "{}: nothing to observe: add [observe.spectrum], [observe.correlation] or [observe.msd]",
             r.file
         )));
     }
     let observe = Observe {
         spectrum,
         correlation,
+        msd,
     };
 
     let mut scene = Scene {
@@ -854,6 +882,12 @@ pub fn resolved_toml(s: &Scene) -> String {
             c.every,
             c.max_lag,
             bins(c.bins)
+        );
+    }
+    if let Some(m) = &s.observe.msd {
+        out += &format!(
+            "\n[observe.msd]\nevery = {}\nmax_lag = {}\n",
+            m.every, m.max_lag
         );
     }
     out

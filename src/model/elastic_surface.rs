@@ -65,6 +65,29 @@ impl Model for ElasticSurface {
     fn correlation_theory(&self, c: usize, q: f64, t: f64, kin: &Kinetics) -> f64 {
         self.spectrum_theory(c, q) * (-self.rates_theory(0, q, kin)[0] * t).exp()
     }
+    /// Tensionless sheet, continuum limit of (2/A) sum_q S(q) (1 - e^{-Gamma t}) =
+    /// (1/pi) int q dq kT/(kappa q^4) (1 - e^{-Gamma t}). With Gamma = c q^m
+    /// (Zimm c = kappa/(4 eta), m = 3; Rouse c = kappa/zeta, m = 4), u = q (c t)^{1/m}:
+    /// <dh^2> = kT/(pi kappa) (c t)^{2/m} I_m, I_m = int (1 - e^{-u^m}) u^{-3} du
+    /// = (m/2) int u^{m-3} e^{-u^m} du: I_3 = (3/2) Gamma(4/3), I_4 = sqrt(pi)/2.
+    fn msd_asymptote(&self, kin: &Kinetics) -> Option<(f64, f64)> {
+        if self.tension != 0.0 {
+            return None;
+        }
+        let pre = self.kt / (std::f64::consts::PI * self.kappa);
+        match *kin {
+            Kinetics::Zimm { viscosity } => {
+                let gamma_4_3 = 0.892_979_511_569_249_2;
+                let c = self.kappa / (4.0 * viscosity);
+                Some((pre * 1.5 * gamma_4_3 * c.powf(2.0 / 3.0), 2.0 / 3.0))
+            }
+            Kinetics::Rouse { friction } => {
+                let c = self.kappa / friction;
+                Some((pre * 0.5 * std::f64::consts::PI.sqrt() * c.sqrt(), 0.5))
+            }
+            Kinetics::Crossover { .. } => None,
+        }
+    }
     fn describe(&self) -> Vec<String> {
         let mut v = vec![format!(
             "elastic surface (Helfrich): E(q) = sigma q^2 + kappa q^4, kappa = {:.4e}, sigma = {:.4e}, kT = {:.4e}",

@@ -36,6 +36,12 @@ pub trait Model: Send + Sync {
     fn rates_theory(&self, b: usize, q: f64, kin: &Kinetics) -> Vec<f64>;
     /// Closed-form time correlation <x_c(q,t) x_c^*(q,0)>/A of component `c`.
     fn correlation_theory(&self, c: usize, q: f64, t: f64, kin: &Kinetics) -> f64;
+    /// Asymptotic height mean-square displacement <dh^2(t)> = prefactor * t^exponent
+    /// of the infinite sheet, valid for 1/Gamma(q_max) << t << 1/Gamma(q_min), where
+    /// the model knows it in closed form: `(prefactor, exponent)`.
+    fn msd_asymptote(&self, _kin: &Kinetics) -> Option<(f64, f64)> {
+        None
+    }
     /// One line per fact `flicker check` should print about the model.
     fn describe(&self) -> Vec<String>;
 }

@@ -5,6 +5,7 @@
 
 pub mod blocks;
 pub mod correlation;
+pub mod msd;
 pub mod spectrum;
 
 use crate::integrate::Fields;

@@ -1,0 +1,226 @@
+//! Height mean-square displacement of a membrane point, <dh^2(t)> =
+//! <(h(x,t) - h(x,0))^2> averaged over grid points, time origins and replicas.
+//! By Parseval the grid average is exact in mode space: (1/A^2) sum_q |h_q(t) - h_q(0)|^2
+//! over the full plane, so no FFT is needed.
+
+use super::{
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
+};
+use crate::grid::ModeSet;
+use crate::integrate::Fields;
+use num_complex::Complex64;
+
+pub struct MsdSpec {
+    pub component: usize,
+    pub component_name: String,
+    pub every: u64,
+    pub max_lag: usize,
+    pub dt_lag: f64,
+    /// Per packed mode: multiplicity / A^2.
+    weights: Vec<f64>,
+    /// Exact finite-box mode sum (2/A) sum_q (C(q,0) - C(q,t)) per lag.
+    pub theory: Vec<f64>,
+    /// Asymptotic power law (prefactor, exponent), if the model knows one.
+    pub asymptote: Option<(f64, f64)>,
+    pub block_len: u64,
+}
+
+impl MsdSpec {
+    /// `corr(m, t)` is the closed-form C of packed mode m at time t; `factor` the
+    /// slowest per-observation amplitude factor over all modes.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        component: usize,
+        component_name: &str,
+        every: u64,
+        max_lag: usize,
+        dt: f64,
+        ms: &ModeSet,
+        corr: impl Fn(usize, f64) -> f64,
+        asymptote: Option<(f64, f64)>,
+        factor: f64,
+        n_obs: u64,
+    ) -> Self {
+        let dt_lag = every as f64 * dt;
+        let weights: Vec<f64> = (0..ms.len())
+            .map(|m| ms.multiplicity(m) as f64 / (ms.area * ms.area))
+            .collect();
+        let theory = (0..=max_lag)
+            .map(|l| {
+                let t = l as f64 * dt_lag;
+                // (1/A^2) sum 2 <|h_q|^2> (1 - e^{-Gamma t}) = (2/A) sum (C(0) - C(t)).
+                (0..ms.len())
+                    .map(|m| {
+                        2.0 * ms.multiplicity(m) as f64 / ms.area * (corr(m, 0.0) - corr(m, t))
+                    })
+                    .sum()
+            })
+            .collect();
+        let samples = n_obs.saturating_sub(max_lag as u64);
+        let nl = max_lag as u64 + 1;
+        let block_len =
+            block_len_for(factor * factor, samples, 256).max((4 * nl).min(samples.max(1)));
+        MsdSpec {
+            component,
+            component_name: component_name.into(),
+            every,
+            max_lag,
+            dt_lag,
+            weights,
+            theory,
+            asymptote,
+            block_len,
+        }
+    }
+
+    fn lags(&self) -> usize {
+        self.max_lag + 1
+    }
+}
+
+struct MsdAcc<'a> {
+    spec: &'a MsdSpec,
+    series: SeriesSet,
+    ring: Vec<Vec<Complex64>>,
+    seen: usize,
+    buf: Vec<f64>,
+}
+
+impl Accumulator for MsdAcc<'_> {
+    fn observe(&mut self, x: &Fields) {
+        let spec = self.spec;
+        let nl = spec.lags();
+        let slot = self.seen % nl;
+        self.ring[slot].copy_from_slice(&x.c[spec.component]);
+        self.seen += 1;
+        if self.seen < nl {
+            return;
+        }
+        let now = &self.ring[slot];
+        for l in 0..nl {
+            let past = &self.ring[(slot + nl - l) % nl];
+            self.buf[l] = now
+                .iter()
+                .zip(past)
+                .zip(&spec.weights)
+                .map(|((a, b), w)| w * (a - b).norm_sqr())
+                .sum();
+        }
+        self.series.parts[0].push(&self.buf);
+    }
+    fn finish(self: Box<Self>) -> SeriesSet {
+        let mut s = self.series;
+        s.finish();
+        s
+    }
+}
+
+impl ObserverSpec for MsdSpec {
+    fn name(&self) -> &'static str {
+        "msd"
+    }
+    fn every(&self) -> u64 {
+        self.every
+    }
+    fn needs_dynamics(&self) -> bool {
+        true
+    }
+    fn start(&self) -> Box<dyn Accumulator + '_> {
+        Box::new(MsdAcc {
+            spec: self,
+            series: self.empty(),
+            ring: vec![vec![Complex64::new(0.0, 0.0); self.weights.len()]; self.lags()],
+            seen: 0,
+            buf: vec![0.0; self.lags()],
+        })
+    }
+    fn empty(&self) -> SeriesSet {
+        SeriesSet::new(self.lags(), &[self.block_len], BLOCK_BUDGET)
+    }
+    fn reduce(&self, series: &SeriesSet) -> Section {
+        let (dh2, err) = series.parts[0].mean_err();
+        let z: Vec<f64> = dh2
+            .iter()
+            .zip(&err)
+            .zip(&self.theory)
+            .map(|((m, e), t)| (m - t) / e)
+            .collect();
+        let mut sec = self.theory();
+        sec.datasets.push(("dh2".into(), Data::F64(dh2.clone())));
+        sec.datasets
+            .push(("dh2_err".into(), Data::F64(err.clone())));
+        sec.datasets.push(("z".into(), Data::F64(z.clone())));
+        sec.attrs
+            .push(("blocks".into(), series.parts[0].n_blocks() as f64));
+        sec.attrs.push(("block_len".into(), self.block_len as f64));
+        let zmax = z.iter().skip(1).fold(0.0f64, |a, b| a.max(b.abs()));
+        let t = |l: usize| l as f64 * self.dt_lag;
+        let mut r = format!(
+            "Height mean-square displacement <dh^2(t)> of a point ({} time origins in {} blocks)\n",
+            series.n_samples(),
+            series.parts[0].n_blocks()
+        );
+        r += &format!(
+            "{:>12} {:>12} {:>11} {:>12} {:>7} {:>12}\n",
+            "t", "dh2", "dh2_err", "dh2_theory", "z", "asymptotic"
+        );
+        for l in rows_to_show(self.lags(), 12) {
+            let asym = self
+                .asymptote
+                .map(|(p, a)| p * t(l).powf(a))
+                .unwrap_or(f64::NAN);
+            r += &format!(
+                "{:>12.5e} {:>12.5e} {:>11.3e} {:>12.5e} {:>7.2} {:>12.5e}\n",
+                t(l),
+                dh2[l],
+                err[l],
+                self.theory[l],
+                z[l],
+                asym
+            );
+        }
+        r += &format!(
+            "  largest |z| over lags 1..{}: {zmax:.2} (lags are correlated; theory is the exact finite-box mode sum)\n",
+            self.max_lag
+        );
+        if let Some((p, a)) = self.asymptote {
+            r += &format!("  infinite-sheet asymptote: {p:.4e} t^{a:.4}\n");
+        }
+        if series.parts[0].n_blocks() < 30 {
+            r += &format!(
+                "  warning: error bars rest on only {} blocks (a block spans 20 correlation times of the slowest mode); add replicas or run longer\n",
+                series.parts[0].n_blocks()
+            );
+        }
+        sec.report = r;
+        sec.z.push(("dh2".into(), z));
+        sec
+    }
+    fn theory(&self) -> Section {
+        let mut sec = Section::new("msd");
+        let t: Vec<f64> = (0..self.lags()).map(|l| l as f64 * self.dt_lag).collect();
+        if let Some((p, a)) = self.asymptote {
+            sec.datasets.push((
+                "dh2_asymptotic".into(),
+                Data::F64(t.iter().map(|t| p * t.powf(a)).collect()),
+            ));
+            sec.attrs.push(("asymptote_prefactor".into(), p));
+            sec.attrs.push(("asymptote_exponent".into(), a));
+        }
+        sec.datasets.push(("t".into(), Data::F64(t)));
+        sec.datasets
+            .push(("dh2_theory".into(), Data::F64(self.theory.clone())));
+        sec.string_attrs
+            .push(("component".into(), self.component_name.clone()));
+        sec
+    }
+    fn memory_bytes(&self) -> usize {
+        self.lags() * self.weights.len() * 16
+    }
+    fn describe(&self) -> String {
+        format!(
+            "msd of {}: every {} steps, lags 0..{} ({:.4e} apart), block length {} time origins",
+            self.component_name, self.every, self.max_lag, self.dt_lag, self.block_len
+        )
+    }
+}
