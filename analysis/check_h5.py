@@ -15,6 +15,8 @@ ROOT_ATTRS = ["flicker_version", "scene", "seed", "replicas", "created"]
 SPECTRUM = ["q", "S", "S_err", "S_theory", "modes"]
 CORRELATION = ["t", "q", "C", "C_err", "C_theory", "rate", "rate_err", "rate_theory"]
 MSD = ["t", "dh2", "dh2_err", "dh2_theory"]
+SCATTERING = ["t", "k", "S", "S_err", "S_gauss", "fit_alpha", "fit_alpha_err", "fit_gamma",
+              "fit_gamma_err", "alpha_theory", "fit_t_min", "fit_t_max"]
 
 
 def main(path, theory_only):
@@ -68,6 +70,19 @@ def main(path, theory_only):
                     bad.append(f"/msd/{n} missing")
                 elif g[n].shape != g["t"].shape:
                     bad.append(f"/msd/{n} has shape {g[n].shape}, want {g['t'].shape}")
+        if "scattering" in f:
+            g = f["scattering"]
+            names = ["t", "k", "S_theory", "alpha_theory"] if theory_only else SCATTERING
+            for n in names:
+                if n not in g:
+                    bad.append(f"/scattering/{n} missing")
+            if not bad and not theory_only:
+                nk, nt = len(g["k"]), len(g["t"])
+                for n in ["S", "S_err", "S_gauss", "S_theory"]:
+                    if g[n].shape != (nk, nt):
+                        bad.append(f"/scattering/{n} has shape {g[n].shape}, want {(nk, nt)}")
+                print(f"{path}: /scattering alpha = {[round(float(a), 4) for a in g['fit_alpha'][()]]}, "
+                      f"theory {[round(float(a), 4) for a in g['alpha_theory'][()]]}")
     for b in bad:
         print(f"{path}: {b}")
     return 1 if bad else 0

@@ -17,6 +17,7 @@ pub mod noise;
 pub mod observe;
 pub mod plan;
 pub mod plot;
+pub mod realspace;
 pub mod report;
 pub mod scene;
 

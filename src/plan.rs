@@ -297,6 +297,27 @@ impl Plan {
                 n_obs,
             )));
         }
+        if let Some(sc) = &scene.observe.scattering {
+            let n_obs = scene.run.steps / sc.every;
+            let m = model.as_ref();
+            let corr = |k: usize, t: f64| m.correlation_theory(c, ms.q[k], t, &kinetics);
+            let f = factor_for(sc.every);
+            let slowest_factor = (0..ms.len()).map(&f).fold(0.0, f64::max);
+            observers.push(Box::new(crate::observe::scattering::ScatteringSpec::new(
+                c,
+                sc.k.clone(),
+                sc.every,
+                sc.max_lag as usize,
+                dt,
+                &ms,
+                corr,
+                m.msd_asymptote(&kinetics),
+                (slowest.0, stiffest.0),
+                (sc.fit_t_min, sc.fit_t_max),
+                slowest_factor,
+                n_obs,
+            )));
+        }
         Ok(Plan {
             scene,
             model,
@@ -466,6 +487,9 @@ fn observer_everys(s: &Scene) -> Vec<u64> {
     }
     if let Some(m) = &s.observe.msd {
         v.push(m.every);
+    }
+    if let Some(sc) = &s.observe.scattering {
+        v.push(sc.every);
     }
     v
 }

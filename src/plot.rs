@@ -162,9 +162,41 @@ const PANELS: &[(&str, &str, &str, &str, &str, &str, &str, &str)] = &[
     ),
 ];
 
-/// SVG of the spectrum, rate and MSD sections (whichever are present).
+/// -ln S(k,t) of the first k against t (so log-log axes show log(-log S) vs
+/// log t, whose slope is the stretched exponent), with error and theory.
+fn scattering_curves(sec: &Section) -> Option<[Vec<f64>; 4]> {
+    let (t, s, e, th) = (
+        sec.f64("t")?,
+        sec.f64("S")?,
+        sec.f64("S_err")?,
+        sec.f64("S_theory")?,
+    );
+    let nl = t.len();
+    let y: Vec<f64> = s[..nl].iter().map(|v| -v.ln()).collect();
+    let err: Vec<f64> = s[..nl].iter().zip(&e[..nl]).map(|(v, e)| e / v).collect();
+    let theory: Vec<f64> = th[..nl].iter().map(|v| -v.ln()).collect();
+    Some([t.to_vec(), y, err, theory])
+}
+
+/// SVG of the spectrum, rate, MSD and scattering sections (whichever are present).
 pub fn figure(sections: &[Section], title: &str) -> String {
+    let derived: Vec<[Vec<f64>; 4]> = sections
+        .iter()
+        .filter(|s| s.group == "scattering")
+        .filter_map(scattering_curves)
+        .collect();
     let mut panels = Vec::new();
+    for d in &derived {
+        panels.push(Panel {
+            title: "scattering, first k: -ln S(k,t)",
+            xlabel: "t",
+            ylabel: "-ln S(k,t)",
+            q: &d[0],
+            y: &d[1],
+            err: &d[2],
+            theory: &d[3],
+        });
+    }
     for sec in sections {
         for &(group, ptitle, x, y, e, t, xlabel, ylabel) in PANELS {
             if sec.group != group {

@@ -131,17 +131,29 @@ pub struct MsdSpec {
     pub max_lag: u64,
 }
 
+/// Intermediate scattering function S(k,t) for momentum transfers k along the normal.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScatteringSpec {
+    pub k: Vec<f64>,
+    pub every: u64,
+    pub max_lag: u64,
+    /// Stretched-exponential fit window; None: chosen from the relaxation rates.
+    pub fit_t_min: Option<f64>,
+    pub fit_t_max: Option<f64>,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observe {
     pub spectrum: Option<SpectrumSpec>,
     pub correlation: Option<CorrelationSpec>,
     pub msd: Option<MsdSpec>,
+    pub scattering: Option<ScatteringSpec>,
 }
 
 impl Observe {
     /// Whether any observer needs the trajectory (time correlations).
     pub fn dynamic(&self) -> bool {
-        self.correlation.is_some() || self.msd.is_some()
+        self.correlation.is_some() || self.msd.is_some() || self.scattering.is_some()
     }
 }
 
@@ -251,6 +263,11 @@ const SCHEMA: &[&str] = &[
     "observe.correlation.bins",
     "observe.msd.every",
     "observe.msd.max_lag",
+    "observe.scattering.k",
+    "observe.scattering.every",
+    "observe.scattering.max_lag",
+    "observe.scattering.fit_t_min",
+    "observe.scattering.fit_t_max",
 ];
 
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
@@ -531,6 +548,28 @@ impl Reader<'_> {
         }
     }
 
+    /// A non-empty list of positive finite numbers, at most `most` long.
+    fn positive_list(&self, path: &str, most: usize, what: &str) -> Result<Vec<f64>> {
+        let want = format!("a list of 1 to {most} finite numbers > 0");
+        let Some(v) = self.get(path) else {
+            return Err(self.missing(path, &format!("{what}: {want}")));
+        };
+        let Value::Array(items) = v else {
+            return Err(self.bad(path, v, &want));
+        };
+        if items.is_empty() || items.len() > most {
+            return Err(self.bad(path, v, &want));
+        }
+        items
+            .iter()
+            .map(|it| match it {
+                Value::Float(x) if x.is_finite() && *x > 0.0 && *x <= BIG => Ok(*x),
+                Value::Integer(i) if *i > 0 => Ok(*i as f64),
+                _ => Err(self.bad(path, v, &want)),
+            })
+            .collect()
+    }
+
     /// `TABLE.every` and `TABLE.max_lag` of a lagged observer: at least one time
     /// origin must fit in the run, (max_lag + 1) * every <= run.steps.
     fn lagged(&self, table: &str, steps: u64) -> Result<(u64, u64)> {
@@ -798,9 +837,38 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     } else {
         None
     };
-    if spectrum.is_none() && correlation.is_none() && msd.is_none() {
+    let scattering = if r.has_table("observe.scattering")? {
+        let k = r.positive_list(
+            "observe.scattering.k",
+            64,
+            "momentum transfers along the normal, 1/length",
+        )?;
+        let (every, max_lag) = r.lagged("observe.scattering", steps)?;
+        let fit_t_min = r.f64_opt("observe.scattering.fit_t_min", Range::Positive)?;
+        let fit_t_max = r.f64_opt("observe.scattering.fit_t_max", Range::Positive)?;
+        if let (Some(a), Some(b)) = (fit_t_min, fit_t_max) {
+            if a >= b {
+                let v = r.lookup("observe.scattering.fit_t_max").unwrap();
+                return Err(r.bad(
+                    "observe.scattering.fit_t_max",
+                    v,
+                    &format!("> observe.scattering.fit_t_min = {a:e}"),
+                ));
+            }
+        }
+        Some(ScatteringSpec {
+            k,
+            every,
+            max_lag,
+            fit_t_min,
+            fit_t_max,
+        })
+    } else {
+        None
+    };
+    if spectrum.is_none() && correlation.is_none() && msd.is_none() && scattering.is_none() {
         return Err(Error::input(format!(
-            "{}: nothing to observe: add [observe.spectrum], [observe.correlation] or [observe.msd]",
+            "{}: nothing to observe: add [observe.spectrum], [observe.correlation], [observe.msd] or [observe.scattering]",
             r.file
         )));
     }
@@ -808,6 +876,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         spectrum,
         correlation,
         msd,
+        scattering,
     };
 
     let mut scene = Scene {
@@ -883,6 +952,21 @@ pub fn resolved_toml(s: &Scene) -> String {
             c.max_lag,
             bins(c.bins)
         );
+    }
+    if let Some(sc) = &s.observe.scattering {
+        let ks: Vec<String> = sc.k.iter().map(|k| format!("{k:e}")).collect();
+        out += &format!(
+            "\n[observe.scattering]\nk = [{}]\nevery = {}\nmax_lag = {}\n",
+            ks.join(", "),
+            sc.every,
+            sc.max_lag
+        );
+        if let Some(t) = sc.fit_t_min {
+            out += &format!("fit_t_min = {t:e}\n");
+        }
+        if let Some(t) = sc.fit_t_max {
+            out += &format!("fit_t_max = {t:e}\n");
+        }
     }
     if let Some(m) = &s.observe.msd {
         out += &format!(

@@ -6,6 +6,7 @@
 pub mod blocks;
 pub mod correlation;
 pub mod msd;
+pub mod scattering;
 pub mod spectrum;
 
 use crate::integrate::Fields;

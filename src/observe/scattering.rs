@@ -1,0 +1,436 @@
+//! Intermediate scattering function for momentum transfer k along the normal,
+//! S(k,t) = <exp(i k (h(x,t) - h(x,0)))>, averaged over grid points (from the
+//! real-space field), time origins and replicas; next to it the Gaussian
+//! prediction exp(-k^2 <dh^2(t)>/2) from the MSD measured in the same samples and
+//! from theory, and a stretched-exponential fit exp(-(Gamma t)^alpha).
+
+use super::{
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
+};
+use crate::grid::ModeSet;
+use crate::integrate::Fields;
+use crate::realspace::{Plans, ToReal};
+use num_complex::Complex64;
+
+pub struct ScatteringSpec {
+    pub component: usize,
+    pub k: Vec<f64>,
+    pub every: u64,
+    pub max_lag: usize,
+    pub dt_lag: f64,
+    ms: ModeSet,
+    plans: Plans,
+    /// Per packed mode: multiplicity / A^2 (the grid average of |dh|^2 by Parseval).
+    weights: Vec<f64>,
+    /// Exact finite-box MSD per lag.
+    pub msd_theory: Vec<f64>,
+    /// Infinite-sheet MSD power law (prefactor, exponent), if known.
+    pub asymptote: Option<(f64, f64)>,
+    /// Fit window in time and the lags inside it.
+    pub fit_t: (f64, f64),
+    pub block_len: u64,
+    /// How the window was chosen, for the summary.
+    pub window_doc: String,
+}
+
+impl ScatteringSpec {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        component: usize,
+        k: Vec<f64>,
+        every: u64,
+        max_lag: usize,
+        dt: f64,
+        ms: &ModeSet,
+        corr: impl Fn(usize, f64) -> f64,
+        asymptote: Option<(f64, f64)>,
+        rates: (f64, f64),
+        window: (Option<f64>, Option<f64>),
+        factor: f64,
+        n_obs: u64,
+    ) -> Self {
+        let dt_lag = every as f64 * dt;
+        let weights: Vec<f64> = (0..ms.len())
+            .map(|m| ms.multiplicity(m) as f64 / (ms.area * ms.area))
+            .collect();
+        let msd_theory = (0..=max_lag)
+            .map(|l| {
+                let t = l as f64 * dt_lag;
+                (0..ms.len())
+                    .map(|m| {
+                        2.0 * ms.multiplicity(m) as f64 / ms.area * (corr(m, 0.0) - corr(m, t))
+                    })
+                    .sum()
+            })
+            .collect();
+        // Default window: well inside 1/Gamma(q_max) .. 1/Gamma(q_min), clipped to the lags.
+        let (slow, fast) = rates;
+        let auto = (3.0 / fast, 1.0 / (3.0 * slow));
+        let fit_t = (
+            window.0.unwrap_or(auto.0).max(dt_lag),
+            window.1.unwrap_or(auto.1).min(max_lag as f64 * dt_lag),
+        );
+        let window_doc = format!(
+            "{} .. {} ({}; 1/Gamma(q_max) = {:.3e}, 1/Gamma(q_min) = {:.3e})",
+            fmt(fit_t.0),
+            fmt(fit_t.1),
+            if window.0.is_some() || window.1.is_some() {
+                "from the scene"
+            } else {
+                "3/Gamma(q_max) .. 1/(3 Gamma(q_min)), clipped to the lags"
+            },
+            1.0 / fast,
+            1.0 / slow
+        );
+        let samples = n_obs.saturating_sub(max_lag as u64);
+        let nl = max_lag as u64 + 1;
+        let block_len =
+            block_len_for(factor * factor, samples, 256).max((4 * nl).min(samples.max(1)));
+        ScatteringSpec {
+            component,
+            k,
+            every,
+            max_lag,
+            dt_lag,
+            ms: ms.clone(),
+            plans: Plans::new(ms.n),
+            weights,
+            msd_theory,
+            asymptote,
+            fit_t,
+            block_len,
+            window_doc,
+        }
+    }
+
+    fn lags(&self) -> usize {
+        self.max_lag + 1
+    }
+
+    /// Lags inside the fit window.
+    fn fit_lags(&self) -> Vec<usize> {
+        (1..self.lags())
+            .filter(|&l| {
+                let t = l as f64 * self.dt_lag;
+                t >= self.fit_t.0 * (1.0 - 1e-12) && t <= self.fit_t.1 * (1.0 + 1e-12)
+            })
+            .collect()
+    }
+
+    /// Fit ln(-ln S) = alpha ln t + alpha ln Gamma over the window lags where
+    /// 0.02 <= S_ref <= 0.98 (S_ref: the theory curve, so the lags do not depend
+    /// on the data). Returns (alpha, Gamma).
+    fn fit(&self, s: &[f64], s_ref: &[f64]) -> (f64, f64) {
+        let (mut xs, mut ys) = (Vec::new(), Vec::new());
+        for l in self.fit_lags() {
+            if s_ref[l] >= 0.02 && s_ref[l] <= 0.98 && s[l] > 0.0 && s[l] < 1.0 {
+                xs.push((l as f64 * self.dt_lag).ln());
+                ys.push((-s[l].ln()).ln());
+            }
+        }
+        if xs.len() < 2 {
+            return (f64::NAN, f64::NAN);
+        }
+        let n = xs.len() as f64;
+        let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
+        let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+        let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+        let alpha = sxy / sxx;
+        let intercept = my - alpha * mx;
+        (alpha, (intercept / alpha).exp())
+    }
+
+    fn s_theory(&self, ik: usize) -> Vec<f64> {
+        let k = self.k[ik];
+        self.msd_theory
+            .iter()
+            .map(|d| (-0.5 * k * k * d).exp())
+            .collect()
+    }
+}
+
+fn fmt(x: f64) -> String {
+    format!("{x:.3e}")
+}
+
+struct ScatteringAcc<'a> {
+    spec: &'a ScatteringSpec,
+    series: SeriesSet,
+    fft: ToReal,
+    h: Vec<f64>,
+    /// Ring of phase fields e^{i k h(x)}: slot, then k, then grid point.
+    phases: Vec<Vec<Vec<Complex64>>>,
+    modes: Vec<Vec<Complex64>>,
+    seen: usize,
+    buf: Vec<f64>,
+}
+
+impl Accumulator for ScatteringAcc<'_> {
+    fn observe(&mut self, x: &Fields) {
+        let spec = self.spec;
+        let nl = spec.lags();
+        let nk = spec.k.len();
+        let slot = self.seen % nl;
+        let field = &x.c[spec.component];
+        self.fft.transform(&spec.ms, field, &mut self.h);
+        for (ik, &k) in spec.k.iter().enumerate() {
+            for (p, &h) in self.phases[slot][ik].iter_mut().zip(&self.h) {
+                let (s, c) = (k * h).sin_cos();
+                *p = Complex64::new(c, s);
+            }
+        }
+        self.modes[slot].copy_from_slice(field);
+        self.seen += 1;
+        if self.seen < nl {
+            return;
+        }
+        let npts = self.h.len() as f64;
+        for l in 0..nl {
+            let past = (slot + nl - l) % nl;
+            for ik in 0..nk {
+                let (a, b) = (&self.phases[slot][ik], &self.phases[past][ik]);
+                let s: f64 = a
+                    .iter()
+                    .zip(b)
+                    .map(|(a, b)| a.re * b.re + a.im * b.im)
+                    .sum();
+                self.buf[ik * nl + l] = s / npts;
+            }
+            let (a, b) = (&self.modes[slot], &self.modes[past]);
+            self.buf[nk * nl + l] = a
+                .iter()
+                .zip(b)
+                .zip(&spec.weights)
+                .map(|((a, b), w)| w * (a - b).norm_sqr())
+                .sum();
+        }
+        self.series.parts[0].push(&self.buf);
+    }
+    fn finish(self: Box<Self>) -> SeriesSet {
+        let mut s = self.series;
+        s.finish();
+        s
+    }
+}
+
+impl ObserverSpec for ScatteringSpec {
+    fn name(&self) -> &'static str {
+        "scattering"
+    }
+    fn every(&self) -> u64 {
+        self.every
+    }
+    fn needs_dynamics(&self) -> bool {
+        true
+    }
+    fn start(&self) -> Box<dyn Accumulator + '_> {
+        let npts = self.ms.n * self.ms.n;
+        let nl = self.lags();
+        let nk = self.k.len();
+        Box::new(ScatteringAcc {
+            spec: self,
+            series: self.empty(),
+            fft: ToReal::new(&self.plans),
+            h: vec![0.0; npts],
+            phases: vec![vec![vec![Complex64::new(0.0, 0.0); npts]; nk]; nl],
+            modes: vec![vec![Complex64::new(0.0, 0.0); self.ms.len()]; nl],
+            seen: 0,
+            buf: vec![0.0; (nk + 1) * nl],
+        })
+    }
+    fn empty(&self) -> SeriesSet {
+        SeriesSet::new(
+            (self.k.len() + 1) * self.lags(),
+            &[self.block_len],
+            BLOCK_BUDGET,
+        )
+    }
+    fn reduce(&self, series: &SeriesSet) -> Section {
+        let nl = self.lags();
+        let nk = self.k.len();
+        let part = &series.parts[0];
+        let (mean, err) = part.mean_err();
+        let s = mean[..nk * nl].to_vec();
+        let s_err = err[..nk * nl].to_vec();
+        let gauss = |m: &[f64]| -> Vec<f64> {
+            let msd = &m[nk * nl..];
+            self.k
+                .iter()
+                .flat_map(|k| msd.iter().map(move |d| (-0.5 * k * k * d).exp()))
+                .collect()
+        };
+        let (s_gauss, s_gauss_err) = part.jackknife(gauss);
+        let theory: Vec<Vec<f64>> = (0..nk).map(|ik| self.s_theory(ik)).collect();
+        let fit_all = |m: &[f64]| -> Vec<f64> {
+            (0..nk)
+                .flat_map(|ik| {
+                    let (a, g) = self.fit(&m[ik * nl..(ik + 1) * nl], &theory[ik]);
+                    [a, g]
+                })
+                .collect()
+        };
+        let (fit, fit_err) = part.jackknife(fit_all);
+        let (alpha, gamma): (Vec<f64>, Vec<f64>) =
+            (0..nk).map(|ik| (fit[2 * ik], fit[2 * ik + 1])).unzip();
+        let (alpha_err, gamma_err): (Vec<f64>, Vec<f64>) = (0..nk)
+            .map(|ik| (fit_err[2 * ik], fit_err[2 * ik + 1]))
+            .unzip();
+        let mut sec = self.theory();
+        sec.datasets
+            .push(("S".into(), Data::F64x2(s.clone(), nk, nl)));
+        sec.datasets
+            .push(("S_err".into(), Data::F64x2(s_err.clone(), nk, nl)));
+        sec.datasets
+            .push(("S_gauss".into(), Data::F64x2(s_gauss.clone(), nk, nl)));
+        sec.datasets
+            .push(("S_gauss_err".into(), Data::F64x2(s_gauss_err, nk, nl)));
+        sec.datasets
+            .push(("fit_alpha".into(), Data::F64(alpha.clone())));
+        sec.datasets
+            .push(("fit_alpha_err".into(), Data::F64(alpha_err.clone())));
+        sec.datasets
+            .push(("fit_gamma".into(), Data::F64(gamma.clone())));
+        sec.datasets
+            .push(("fit_gamma_err".into(), Data::F64(gamma_err.clone())));
+        sec.attrs.push(("blocks".into(), part.n_blocks() as f64));
+        let th = self.theory_fits();
+        let zg_holder;
+        let mut r = format!(
+            "Intermediate scattering S(k,t) = <exp(i k (h(x,t) - h(x,0)))> ({} time origins in {} blocks)\n  fit window t = {}\n",
+            part.n_samples(),
+            part.n_blocks(),
+            self.window_doc
+        );
+        r += &format!(
+            "{:>10} {:>9} {:>9} {:>13} {:>12} {:>11} {:>11} {:>12}\n",
+            "k", "alpha", "err", "alpha_theory", "Gamma", "err", "Gamma_fit_th", "Gamma_asym"
+        );
+        for ik in 0..nk {
+            r += &format!(
+                "{:>10.4e} {:>9.4} {:>9.4} {:>13.4} {:>12.5e} {:>11.3e} {:>11.5e} {:>12.5e}\n",
+                self.k[ik],
+                alpha[ik],
+                alpha_err[ik],
+                th.0[ik],
+                gamma[ik],
+                gamma_err[ik],
+                th.1[ik],
+                th.2[ik]
+            );
+        }
+        if let Some((_, a)) = self.asymptote {
+            r += &format!(
+                "  asymptotic alpha = {a:.4} (infinite tensionless sheet); alpha_theory is the finite-box slope over the same window\n"
+            );
+        }
+        // S and its Gaussian prediction come from the same samples: judge their
+        // difference by its own (jackknife) error.
+        let (diff, diff_err) = part.jackknife(|m| {
+            m[..nk * nl]
+                .iter()
+                .zip(gauss(m))
+                .map(|(a, b)| a - b)
+                .collect()
+        });
+        let z_gauss: Vec<f64> = diff.iter().zip(&diff_err).map(|(d, e)| d / e).collect();
+        let zmax = z_gauss
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % nl != 0)
+            .map(|(_, z)| z.abs())
+            .filter(|z| z.is_finite())
+            .fold(0.0, f64::max);
+        r += &format!(
+            "  largest |S - S_gauss| over k and lags, in units of the error of the difference: {zmax:.2}\n"
+        );
+        if part.n_blocks() < 30 {
+            r += &format!(
+                "  warning: error bars rest on only {} blocks; add replicas or run longer\n",
+                part.n_blocks()
+            );
+        }
+        for ik in 0..nk {
+            for l in rows_to_show(nl, 6).into_iter().skip(1) {
+                let i = ik * nl + l;
+                r += &format!(
+                    "  k = {:.3e}, t = {:.3e}: S = {:.5} +- {:.1e}, Gaussian (measured MSD) {:.5}, theory {:.5}\n",
+                    self.k[ik],
+                    l as f64 * self.dt_lag,
+                    s[i],
+                    s_err[i],
+                    s_gauss[i],
+                    theory[ik][l]
+                );
+            }
+        }
+        zg_holder = z_gauss;
+        sec.datasets
+            .push(("S_gauss_z".into(), Data::F64x2(zg_holder.clone(), nk, nl)));
+        sec.z.push(("S_gauss".into(), zg_holder));
+        sec.report = r;
+        sec
+    }
+    fn theory(&self) -> Section {
+        let nl = self.lags();
+        let nk = self.k.len();
+        let mut sec = Section::new("scattering");
+        sec.datasets.push((
+            "t".into(),
+            Data::F64((0..nl).map(|l| l as f64 * self.dt_lag).collect()),
+        ));
+        sec.datasets.push(("k".into(), Data::F64(self.k.clone())));
+        let th: Vec<f64> = (0..nk).flat_map(|ik| self.s_theory(ik)).collect();
+        sec.datasets
+            .push(("S_theory".into(), Data::F64x2(th, nk, nl)));
+        let (alpha_th, gamma_th, gamma_asym) = self.theory_fits();
+        sec.datasets
+            .push(("alpha_theory".into(), Data::F64(alpha_th)));
+        sec.datasets
+            .push(("gamma_theory".into(), Data::F64(gamma_th)));
+        sec.datasets
+            .push(("gamma_asymptotic".into(), Data::F64(gamma_asym)));
+        sec.datasets
+            .push(("fit_t_min".into(), Data::F64(vec![self.fit_t.0])));
+        sec.datasets
+            .push(("fit_t_max".into(), Data::F64(vec![self.fit_t.1])));
+        if let Some((_, a)) = self.asymptote {
+            sec.attrs.push(("alpha_asymptotic".into(), a));
+        }
+        sec.string_attrs
+            .push(("fit_window".into(), self.window_doc.clone()));
+        sec
+    }
+    fn memory_bytes(&self) -> usize {
+        self.lags() * (self.k.len() * self.ms.n * self.ms.n + self.ms.len()) * 16
+    }
+    fn describe(&self) -> String {
+        format!(
+            "scattering S(k,t) for k = {:?}: every {} steps, lags 0..{} ({:.4e} apart), one inverse real FFT per observation, fit window {}",
+            self.k, self.every, self.max_lag, self.dt_lag, self.window_doc
+        )
+    }
+}
+
+impl ScatteringSpec {
+    /// Per k: the fit of the theory curve over the window (alpha, Gamma), and the
+    /// infinite-sheet rate (k^2 P / 2)^{1/a} from the MSD asymptote P t^a
+    /// (the Zilman–Granek rate for Zimm).
+    fn theory_fits(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut a = Vec::new();
+        let mut g = Vec::new();
+        let mut ga = Vec::new();
+        for ik in 0..self.k.len() {
+            let th = self.s_theory(ik);
+            let (al, gm) = self.fit(&th, &th);
+            a.push(al);
+            g.push(gm);
+            let k = self.k[ik];
+            ga.push(
+                self.asymptote
+                    .map(|(p, e)| (0.5 * k * k * p).powf(1.0 / e))
+                    .unwrap_or(f64::NAN),
+            );
+        }
+        (a, g, ga)
+    }
+}
