@@ -83,6 +83,12 @@ def main(path, theory_only):
                         bad.append(f"/scattering/{n} has shape {g[n].shape}, want {(nk, nt)}")
                 print(f"{path}: /scattering alpha = {[round(float(a), 4) for a in g['fit_alpha'][()]]}, "
                       f"theory {[round(float(a), 4) for a in g['alpha_theory'][()]]}")
+        if "response" in f:
+            g = f["response"]
+            names = ["t", "q", "R_theory"] if theory_only else ["t", "q", "R", "R_err", "from_correlation", "from_correlation_err"]
+            for n in names:
+                if n not in g:
+                    bad.append(f"/response/{n} missing")
     for b in bad:
         print(f"{path}: {b}")
     return 1 if bad else 0

@@ -74,6 +74,9 @@ pub fn run_replica(plan: &Plan, replica: u64, progress: &ProgressBar) -> Result<
         } else {
             Gap::Steps(t - prev)
         };
+        for a in accs.iter_mut() {
+            a.before_advance(plan.integrator.as_ref(), gap, &noise);
+        }
         plan.integrator.advance(&mut x, gap, &mut noise);
         check_finite(plan, &x, replica, t, "run")?;
         for (i, a) in accs.iter_mut().enumerate() {

@@ -37,6 +37,12 @@ impl Noise {
         }
     }
 
+    /// A stream positioned where `other` is: the same normals from here on
+    /// (common random numbers for a twin trajectory). Keeps this one's buffer.
+    pub fn sync_from(&mut self, other: &Noise) {
+        self.rng = other.rng.clone();
+    }
+
     /// One standard normal.
     #[inline(always)]
     pub fn normal(&mut self) -> f64 {

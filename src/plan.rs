@@ -318,6 +318,61 @@ impl Plan {
                 n_obs,
             )));
         }
+        if let Some(rs) = &scene.observe.response {
+            let bins_kind = scene
+                .observe
+                .correlation
+                .as_ref()
+                .map(|c| c.bins)
+                .or(scene.observe.spectrum.as_ref().map(|s| s.bins))
+                .unwrap_or(Bins::Distinct);
+            let bins = Binning::new(&ms, bins_kind);
+            if !bins.q.iter().any(|&q| q >= rs.q_min && q <= rs.q_max) {
+                return Err(Error::input(format!(
+                    "{}: observe.response.q_min/q_max = [{:e}, {:e}] holds no bin (bins from {:.4e} to {:.4e})",
+                    scene.file,
+                    rs.q_min,
+                    rs.q_max,
+                    bins.q[0],
+                    bins.q[bins.len() - 1]
+                )));
+            }
+            let n_obs = scene.run.steps / rs.every;
+            let m = model.as_ref();
+            let corr = |k: usize, t: f64| m.correlation_theory(c, ms.q[k], t, &kinetics);
+            let f = factor_for(rs.every);
+            let slowest_factor = (0..ms.len()).map(&f).fold(0.0, f64::max);
+            // The height is component 0 of block 0: a unit force on it shifts block 0's
+            // components by the first column of E^{-1}.
+            let blk = &ops[0];
+            let inv_col = |k: usize| -> Vec<f64> {
+                let e = blk.energy.get(k);
+                let l = e.cholesky().expect("checked in block_ops").lower_inverse();
+                let inv = l.transpose().mul(&l);
+                let mut v = vec![0.0; model.components().len()];
+                for (i, &comp) in blk.comps.iter().enumerate() {
+                    v[comp] = inv.a[i][0];
+                }
+                v
+            };
+            observers.push(Box::new(crate::observe::response::ResponseSpec::new(
+                c,
+                model.components().len(),
+                rs.every,
+                rs.max_lag as usize,
+                dt,
+                kt,
+                bins,
+                (rs.q_min, rs.q_max),
+                rs.amplitude,
+                |k| 1.0 / inv_col(k)[c],
+                inv_col,
+                corr,
+                slowest_factor,
+                n_obs,
+                ms.area,
+            )));
+        }
         Ok(Plan {
             scene,
             model,
@@ -490,6 +545,9 @@ fn observer_everys(s: &Scene) -> Vec<u64> {
     }
     if let Some(sc) = &s.observe.scattering {
         v.push(sc.every);
+    }
+    if let Some(r) = &s.observe.response {
+        v.push(r.every);
     }
     v
 }

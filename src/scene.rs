@@ -142,18 +142,34 @@ pub struct ScatteringSpec {
     pub fit_t_max: Option<f64>,
 }
 
+/// Step-force response compared with the fluctuation–dissipation theorem.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ResponseSpec {
+    /// Static displacement of a forced mode in units of its thermal rms amplitude.
+    pub amplitude: f64,
+    pub every: u64,
+    pub max_lag: u64,
+    /// Bins with q_min <= |q| <= q_max carry the force.
+    pub q_min: f64,
+    pub q_max: f64,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observe {
     pub spectrum: Option<SpectrumSpec>,
     pub correlation: Option<CorrelationSpec>,
     pub msd: Option<MsdSpec>,
     pub scattering: Option<ScatteringSpec>,
+    pub response: Option<ResponseSpec>,
 }
 
 impl Observe {
     /// Whether any observer needs the trajectory (time correlations).
     pub fn dynamic(&self) -> bool {
-        self.correlation.is_some() || self.msd.is_some() || self.scattering.is_some()
+        self.correlation.is_some()
+            || self.msd.is_some()
+            || self.scattering.is_some()
+            || self.response.is_some()
     }
 }
 
@@ -268,6 +284,11 @@ const SCHEMA: &[&str] = &[
     "observe.scattering.max_lag",
     "observe.scattering.fit_t_min",
     "observe.scattering.fit_t_max",
+    "observe.response.amplitude",
+    "observe.response.every",
+    "observe.response.max_lag",
+    "observe.response.q_min",
+    "observe.response.q_max",
 ];
 
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
@@ -866,9 +887,42 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     } else {
         None
     };
-    if spectrum.is_none() && correlation.is_none() && msd.is_none() && scattering.is_none() {
+    let response = if r.has_table("observe.response")? {
+        let amplitude = r.f64("observe.response.amplitude", Some(0.1), Range::Positive, "")?;
+        let (every, max_lag) = r.lagged("observe.response", steps)?;
+        let q_min = r.f64("observe.response.q_min", Some(0.0), Range::NonNegative, "")?;
+        let q_max = r.f64(
+            "observe.response.q_max",
+            Some(f64::MAX),
+            Range::Positive,
+            "",
+        )?;
+        if q_min > q_max {
+            let v = r.lookup("observe.response.q_max").unwrap();
+            return Err(r.bad(
+                "observe.response.q_max",
+                v,
+                &format!(">= observe.response.q_min = {q_min:e}"),
+            ));
+        }
+        Some(ResponseSpec {
+            amplitude,
+            every,
+            max_lag,
+            q_min,
+            q_max,
+        })
+    } else {
+        None
+    };
+    if spectrum.is_none()
+        && correlation.is_none()
+        && msd.is_none()
+        && scattering.is_none()
+        && response.is_none()
+    {
         return Err(Error::input(format!(
-            "{}: nothing to observe: add [observe.spectrum], [observe.correlation], [observe.msd] or [observe.scattering]",
+            "{}: nothing to observe: add [observe.spectrum], [observe.correlation], [observe.msd], [observe.scattering] or [observe.response]",
             r.file
         )));
     }
@@ -877,6 +931,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         correlation,
         msd,
         scattering,
+        response,
     };
 
     let mut scene = Scene {

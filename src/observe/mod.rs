@@ -6,6 +6,7 @@
 pub mod blocks;
 pub mod correlation;
 pub mod msd;
+pub mod response;
 pub mod scattering;
 pub mod spectrum;
 
@@ -57,6 +58,16 @@ impl Section {
 
 /// Per-replica accumulator.
 pub trait Accumulator: Send {
+    /// Called before every update of the free trajectory with the integrator, the
+    /// interval and the noise that update will use, so an observer can evolve a
+    /// twin with common random numbers. Most observers ignore it.
+    fn before_advance(
+        &mut self,
+        _integrator: &dyn crate::integrate::Integrator,
+        _gap: crate::integrate::Gap,
+        _noise: &crate::noise::Noise,
+    ) {
+    }
     fn observe(&mut self, x: &Fields);
     fn finish(self: Box<Self>) -> SeriesSet;
 }
