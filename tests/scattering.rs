@@ -95,3 +95,52 @@ fn wrong_noise_amplitude_breaks_the_scattering_theory() {
         "a 10% wrong noise power went undetected (z = {z:.2})"
     );
 }
+
+#[test]
+fn fitted_exponents_near_the_asymptotic_values() {
+    // In the 32^2 test box the fitted alpha is within 0.03 of 2/3 (Zimm) and 1/2 (Rouse).
+    for (kin, want) in [
+        ("kinetics = \"zimm\"\nviscosity = 1.0", 2.0 / 3.0),
+        ("kinetics = \"rouse\"\nfriction = 1.0", 0.5),
+    ] {
+        let secs = run(&scene(kin, 33), &[]);
+        let a = data(section(&secs, "scattering"), "fit_alpha");
+        for &x in a {
+            assert!((x - want).abs() < 0.03, "alpha {x} vs {want}");
+        }
+    }
+}
+
+#[test]
+fn zilman_granek_rate_is_the_large_box_limit() {
+    // Theory alone, 512^2 box: the stretched-exponential fit of the finite-box S(k,t)
+    // over the default window gives the Zilman–Granek rate (k^2 P/2)^{3/2} within 10%
+    // and alpha within 0.03 of 2/3 (the simulated fit matches the finite-box fit:
+    // scattering_is_gaussian_and_matches_theory).
+    let obs = "[observe.scattering]\nk = [1.0]\nevery = 10\nmax_lag = 100\n";
+    let text = helfrich(
+        512,
+        512.0,
+        1.0,
+        0.0,
+        "kinetics = \"zimm\"\nviscosity = 1.0\ndt = 0.05",
+        "steps = 2000",
+        obs,
+    );
+    let p = plan(&text, &[]);
+    let secs: Vec<_> = p.observers.iter().map(|o| o.theory()).collect();
+    let s = section(&secs, "scattering");
+    let (g, ga, a) = (
+        data(s, "gamma_theory")[0],
+        data(s, "gamma_asymptotic")[0],
+        data(s, "alpha_theory")[0],
+    );
+    eprintln!("finite-box fit Gamma = {g:.5}, Zilman–Granek {ga:.5}, alpha {a:.4}");
+    assert!(
+        (g / ga - 1.0).abs() < 0.10,
+        "Gamma {g} vs Zilman–Granek {ga}"
+    );
+    assert!((a - 2.0 / 3.0).abs() < 0.03);
+    // Zilman–Granek's numerical prefactor: Gamma_k = 0.0246 sqrt(kT/kappa) kT k^3 / eta here.
+    assert!((ga / 0.0246 - 1.0).abs() < 0.01, "{ga}");
+}

@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""Publication-style plots of every observable in a flicker result file.
+
+usage: plot.py RESULT.h5 [OUT.png]      (pip install -r analysis/requirements.txt)
+
+One panel per observable present: S(q) with theory; relaxation rates; the MSD with
+the finite-box theory and the infinite-sheet power law; -ln S(k,t) against t on
+log-log axes (slope = stretched exponent) with the fitted line; the step response
+against (C(0) - C(t))/kT."""
+import sys
+
+import h5py
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def spectrum(ax, g):
+    q = g["q"][()]
+    ax.errorbar(q, g["S"][()], yerr=g["S_err"][()], fmt=".", ms=3, label="flicker")
+    ax.loglog(q, g["S_theory"][()], "-", lw=1, label="theory")
+    ax.set(xlabel="$q$", ylabel=r"$S(q)=\langle|h_q|^2\rangle/A$", title="static spectrum")
+
+
+def correlation(ax, g):
+    q, r = g["q"][()], g["rate"][()]
+    ok = np.isfinite(r)
+    ax.errorbar(q[ok], r[ok], yerr=g["rate_err"][()][ok], fmt=".", ms=3, label="flicker")
+    ax.loglog(q, g["rate_theory"][()], "-", lw=1, label=r"$\Lambda(q)E(q)$")
+    ax.set(xlabel="$q$", ylabel=r"$\Gamma(q)$", title="relaxation rate")
+
+
+def msd(ax, g):
+    t = g["t"][()][1:]
+    ax.errorbar(t, g["dh2"][()][1:], yerr=g["dh2_err"][()][1:], fmt=".", ms=3, label="flicker")
+    ax.loglog(t, g["dh2_theory"][()][1:], "-", lw=1, label="finite-box theory")
+    if "dh2_asymptotic" in g:
+        ax.loglog(t, g["dh2_asymptotic"][()][1:], "--", lw=1,
+                  label=f"$\\propto t^{{{g.attrs['asymptote_exponent']:.3g}}}$")
+    ax.set(xlabel="$t$", ylabel=r"$\langle \delta h^2(t)\rangle$", title="mean-square displacement")
+
+
+def scattering(ax, g):
+    t = g["t"][()]
+    for i, k in enumerate(g["k"][()]):
+        s, e = g["S"][()][i], g["S_err"][()][i]
+        ok = (s > 0) & (s < 1)
+        line = ax.errorbar(t[ok], -np.log(s[ok]), yerr=e[ok] / s[ok], fmt=".", ms=3, label=f"k = {k:g}")
+        a, gam = g["fit_alpha"][()][i], g["fit_gamma"][()][i]
+        tw = t[(t >= g["fit_t_min"][0]) & (t <= g["fit_t_max"][0])]
+        ax.loglog(tw, (gam * tw) ** a, "-", lw=1, color=line[0].get_color(), label=f"fit α = {a:.3f}")
+    ax.set(xlabel="$t$", ylabel=r"$-\ln S(k,t)$", title="intermediate scattering")
+
+
+def response(ax, g):
+    t = g["t"][()]
+    for i, q in enumerate(g["q"][()][:4]):
+        line = ax.plot(t, g["R"][()][i], "-", lw=1, label=f"R, q = {q:.3g}")
+        ax.errorbar(t, g["from_correlation"][()][i], yerr=g["from_correlation_err"][()][i], fmt=".", ms=3,
+                    color=line[0].get_color())
+    ax.set(xlabel="$t$", ylabel="response per unit force", title="FDT: R (lines) vs (C(0)-C(t))/kT (points)")
+
+
+PANELS = {"spectrum": spectrum, "correlation": correlation, "msd": msd, "scattering": scattering, "response": response}
+
+
+def main(path, out):
+    with h5py.File(path, "r") as f:
+        groups = [g for g in PANELS if g in f]
+        fig, axes = plt.subplots(1, len(groups), figsize=(4.8 * len(groups), 4.0), squeeze=False)
+        for ax, name in zip(axes[0], groups):
+            PANELS[name](ax, f[name])
+            ax.legend(fontsize=7)
+        name = f.attrs.get("scene_name", path)
+        fig.suptitle(name.decode() if isinstance(name, bytes) else name)
+        fig.tight_layout()
+        fig.savefig(out, dpi=130)
+    print(out)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        print(__doc__)
+        sys.exit(2)
+    main(sys.argv[1], sys.argv[2] if len(sys.argv) > 2 else sys.argv[1].rsplit(".", 1)[0] + ".png")
