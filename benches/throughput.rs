@@ -207,4 +207,63 @@ fn main() {
     println!();
     println!("floor = {ns_floor:.3} ns/normal = {floor_rate:.4e} mode-updates/s per thread");
     println!("ratio ours (1 thread) / floor = {:.3}", one / floor_rate);
+    observer_costs();
+}
+
+/// Cost of one observation of the real-space observers at n = 256, next to one
+/// exact update and one inverse real FFT of the field: scattering must not
+/// dominate a run.
+fn observer_costs() {
+    use flicker::integrate::Fields;
+    let text = SCENE.to_string()
+        + "\n[observe.scattering]\nk = [1.0]\nevery = 1\nmax_lag = 10\n\n[observe.msd]\nevery = 1\nmax_lag = 10\n";
+    let plan = Plan::new(flicker::scene::parse(&text, "bench", "bench", &[]).expect("scene"))
+        .expect("plan");
+    let ms = &plan.modes;
+    let mut x = Fields::zeros(1, ms.len());
+    let mut noise = Noise::for_replica(SEED, 0);
+    plan.equilibrium.apply(&mut x, ms.n_complex, &mut noise);
+    let reps = 200;
+    let time = |f: &mut dyn FnMut()| {
+        for _ in 0..5 {
+            f();
+        }
+        let t = Instant::now();
+        for _ in 0..reps {
+            f();
+        }
+        secs(t) / reps as f64
+    };
+    let plans = flicker::realspace::Plans::new(ms.n);
+    let mut to_real = flicker::realspace::ToReal::new(&plans);
+    let mut h = vec![0.0; ms.n * ms.n];
+    let fft = time(&mut || to_real.transform(ms, &x.c[0], &mut h));
+    let update = time(&mut || {
+        plan.integrator
+            .advance(&mut x, flicker::integrate::Gap::Steps(1), &mut noise)
+    });
+    println!();
+    println!(
+        "observer cost per observation, n = {} (one k, 11 lags):",
+        ms.n
+    );
+    println!(
+        "{:<44} {:>10.3} ms",
+        "exact update (for scale)",
+        update * 1e3
+    );
+    println!(
+        "{:<44} {:>10.3} ms",
+        "inverse real FFT of the field",
+        fft * 1e3
+    );
+    for o in &plan.observers {
+        let mut acc = o.start();
+        let t = time(&mut || acc.observe(&x));
+        println!(
+            "{:<44} {:>10.3} ms",
+            format!("{} observation", o.name()),
+            t * 1e3
+        );
+    }
 }
