@@ -158,53 +158,62 @@ struct ScatteringAcc<'a> {
     series: SeriesSet,
     fft: ToReal,
     h: Vec<f64>,
-    /// Ring of phase fields e^{i k h(x)}: slot, then k, then grid point.
-    phases: Vec<Vec<Vec<Complex64>>>,
-    modes: Vec<Vec<Complex64>>,
-    seen: usize,
+    /// Phase fields e^{i k h(x)} now, and at the current window's time origin.
+    now: Vec<Vec<Complex64>>,
+    origin: Vec<Vec<Complex64>>,
+    origin_modes: Vec<Complex64>,
+    /// Lag reached in the current window; None: the next observation opens one.
+    pos: Option<usize>,
     buf: Vec<f64>,
 }
 
 impl Accumulator for ScatteringAcc<'_> {
+    /// Windows of max_lag+1 observations, one after another, each opened at its own
+    /// time origin: per observation one inverse FFT, n^2 sin/cos and one n^2
+    /// product per k (not one per lag).
     fn observe(&mut self, x: &Fields) {
         let spec = self.spec;
         let nl = spec.lags();
         let nk = spec.k.len();
-        let slot = self.seen % nl;
         let field = &x.c[spec.component];
         self.fft.transform(&spec.ms, field, &mut self.h);
         for (ik, &k) in spec.k.iter().enumerate() {
-            for (p, &h) in self.phases[slot][ik].iter_mut().zip(&self.h) {
+            for (p, &h) in self.now[ik].iter_mut().zip(&self.h) {
                 let (s, c) = (k * h).sin_cos();
                 *p = Complex64::new(c, s);
             }
         }
-        self.modes[slot].copy_from_slice(field);
-        self.seen += 1;
-        if self.seen < nl {
-            return;
-        }
-        let npts = self.h.len() as f64;
-        for l in 0..nl {
-            let past = (slot + nl - l) % nl;
+        let Some(l) = self.pos else {
+            std::mem::swap(&mut self.origin, &mut self.now);
+            self.origin_modes.copy_from_slice(field);
             for ik in 0..nk {
-                let (a, b) = (&self.phases[slot][ik], &self.phases[past][ik]);
-                let s: f64 = a
-                    .iter()
-                    .zip(b)
-                    .map(|(a, b)| a.re * b.re + a.im * b.im)
-                    .sum();
-                self.buf[ik * nl + l] = s / npts;
+                self.buf[ik * nl] = 1.0;
             }
-            let (a, b) = (&self.modes[slot], &self.modes[past]);
-            self.buf[nk * nl + l] = a
+            self.buf[nk * nl] = 0.0;
+            self.pos = Some(1);
+            return;
+        };
+        let npts = self.h.len() as f64;
+        for ik in 0..nk {
+            let s: f64 = self.now[ik]
                 .iter()
-                .zip(b)
-                .zip(&spec.weights)
-                .map(|((a, b), w)| w * (a - b).norm_sqr())
+                .zip(&self.origin[ik])
+                .map(|(a, b)| a.re * b.re + a.im * b.im)
                 .sum();
+            self.buf[ik * nl + l] = s / npts;
         }
-        self.series.parts[0].push(&self.buf);
+        self.buf[nk * nl + l] = field
+            .iter()
+            .zip(&self.origin_modes)
+            .zip(&spec.weights)
+            .map(|((a, b), w)| w * (a - b).norm_sqr())
+            .sum();
+        if l == spec.max_lag {
+            self.series.parts[0].push(&self.buf);
+            self.pos = None;
+        } else {
+            self.pos = Some(l + 1);
+        }
     }
     fn finish(self: Box<Self>) -> SeriesSet {
         let mut s = self.series;
@@ -232,9 +241,10 @@ impl ObserverSpec for ScatteringSpec {
             series: self.empty(),
             fft: ToReal::new(&self.plans),
             h: vec![0.0; npts],
-            phases: vec![vec![vec![Complex64::new(0.0, 0.0); npts]; nk]; nl],
-            modes: vec![vec![Complex64::new(0.0, 0.0); self.ms.len()]; nl],
-            seen: 0,
+            now: vec![vec![Complex64::new(0.0, 0.0); npts]; nk],
+            origin: vec![vec![Complex64::new(0.0, 0.0); npts]; nk],
+            origin_modes: vec![Complex64::new(0.0, 0.0); self.ms.len()],
+            pos: None,
             buf: vec![0.0; (nk + 1) * nl],
         })
     }
@@ -296,8 +306,9 @@ impl ObserverSpec for ScatteringSpec {
         let th = self.theory_fits();
         let zg_holder;
         let mut r = format!(
-            "Intermediate scattering S(k,t) = <exp(i k (h(x,t) - h(x,0)))> ({} time origins in {} blocks)\n  fit window t = {}\n",
+            "Intermediate scattering S(k,t) = <exp(i k (h(x,t) - h(x,0)))> ({} windows of {} lags, one time origin each, in {} blocks)\n  fit window t = {}\n",
             part.n_samples(),
+            self.max_lag,
             part.n_blocks(),
             self.window_doc
         );
@@ -401,11 +412,11 @@ impl ObserverSpec for ScatteringSpec {
         sec
     }
     fn memory_bytes(&self) -> usize {
-        self.lags() * (self.k.len() * self.ms.n * self.ms.n + self.ms.len()) * 16
+        (2 * self.k.len() * self.ms.n * self.ms.n + self.ms.len()) * 16
     }
     fn describe(&self) -> String {
         format!(
-            "scattering S(k,t) for k = {:?}: every {} steps, lags 0..{} ({:.4e} apart), one inverse real FFT per observation, fit window {}",
+            "scattering S(k,t) for k = {:?}: every {} steps, windows of lags 0..{} ({:.4e} apart) one after another, one inverse real FFT and one n^2 product per k per observation, fit window {}",
             self.k, self.every, self.max_lag, self.dt_lag, self.window_doc
         )
     }
