@@ -12,6 +12,8 @@ struct Panel<'a> {
     y: &'a [f64],
     err: &'a [f64],
     theory: &'a [f64],
+    /// A second curve, dashed (the fitted stretched exponential, the MSD power law).
+    extra: Option<&'a [f64]>,
 }
 
 const W: f64 = 460.0;
@@ -114,6 +116,18 @@ fn panel(p: &Panel, x0: f64) -> String {
         "<polyline points='{}' fill='none' stroke='#d62728' stroke-width='1.5'/>\n",
         line.join(" ")
     );
+    if let Some(extra) = p.extra {
+        let pts: Vec<String> =
+            p.q.iter()
+                .zip(extra)
+                .filter(|(q, t)| **q > 0.0 && t.is_finite() && **t > 0.0)
+                .map(|(q, t)| format!("{:.2},{:.2}", fx(*q), fy(*t)))
+                .collect();
+        s += &format!(
+            "<polyline points='{}' fill='none' stroke='#2ca02c' stroke-width='1.5' stroke-dasharray='5,3'/>\n",
+            pts.join(" ")
+        );
+    }
     for ((q, y), e) in pts {
         let (x, yy) = (fx(*q), fy(*y));
         if e.is_finite() && *e > 0.0 {
@@ -164,23 +178,36 @@ const PANELS: &[(&str, &str, &str, &str, &str, &str, &str, &str)] = &[
 
 /// -ln S(k,t) of the first k against t (so log-log axes show log(-log S) vs
 /// log t, whose slope is the stretched exponent), with error and theory.
-fn scattering_curves(sec: &Section) -> Option<[Vec<f64>; 4]> {
+fn scattering_curves(sec: &Section) -> Option<[Vec<f64>; 5]> {
     let (t, s, e, th) = (
         sec.f64("t")?,
         sec.f64("S")?,
         sec.f64("S_err")?,
         sec.f64("S_theory")?,
     );
+    let (alpha, gamma) = (sec.f64("fit_alpha")?[0], sec.f64("fit_gamma")?[0]);
+    let (t0, t1) = (sec.f64("fit_t_min")?[0], sec.f64("fit_t_max")?[0]);
     let nl = t.len();
     let y: Vec<f64> = s[..nl].iter().map(|v| -v.ln()).collect();
     let err: Vec<f64> = s[..nl].iter().zip(&e[..nl]).map(|(v, e)| e / v).collect();
     let theory: Vec<f64> = th[..nl].iter().map(|v| -v.ln()).collect();
-    Some([t.to_vec(), y, err, theory])
+    // The fitted (Gamma t)^alpha over the fit window.
+    let fit: Vec<f64> = t
+        .iter()
+        .map(|&t| {
+            if t >= t0 && t <= t1 {
+                (gamma * t).powf(alpha)
+            } else {
+                f64::NAN
+            }
+        })
+        .collect();
+    Some([t.to_vec(), y, err, theory, fit])
 }
 
 /// SVG of the spectrum, rate, MSD and scattering sections (whichever are present).
 pub fn figure(sections: &[Section], title: &str) -> String {
-    let derived: Vec<[Vec<f64>; 4]> = sections
+    let derived: Vec<[Vec<f64>; 5]> = sections
         .iter()
         .filter(|s| s.group == "scattering")
         .filter_map(scattering_curves)
@@ -195,6 +222,7 @@ pub fn figure(sections: &[Section], title: &str) -> String {
             y: &d[1],
             err: &d[2],
             theory: &d[3],
+            extra: Some(&d[4]),
         });
     }
     for sec in sections {
@@ -205,6 +233,11 @@ pub fn figure(sections: &[Section], title: &str) -> String {
             if let (Some(q), Some(y), Some(err), Some(theory)) =
                 (sec.f64(x), sec.f64(y), sec.f64(e), sec.f64(t))
             {
+                let extra = if group == "msd" {
+                    sec.f64("dh2_asymptotic")
+                } else {
+                    None
+                };
                 panels.push(Panel {
                     title: ptitle,
                     xlabel,
@@ -213,6 +246,7 @@ pub fn figure(sections: &[Section], title: &str) -> String {
                     y,
                     err,
                     theory,
+                    extra,
                 });
             }
         }
@@ -226,7 +260,7 @@ pub fn figure(sections: &[Section], title: &str) -> String {
         s += &panel(p, i as f64 * W);
     }
     s += &format!(
-        "<text x='10' y='{}' font-size='11' fill='#555'>{title} — blue: measured with error bars; red: theory</text>\n</svg>\n",
+        "<text x='10' y='{}' font-size='11' fill='#555'>{title} — blue: measured with error bars; red: theory; green dashed: fitted stretched exponential / infinite-sheet power law</text>\n</svg>\n",
         H + 12.0,
         title = esc(title)
     );

@@ -144,3 +144,36 @@ fn zilman_granek_rate_is_the_large_box_limit() {
     // Zilman–Granek's numerical prefactor: Gamma_k = 0.0246 sqrt(kT/kappa) kT k^3 / eta here.
     assert!((ga / 0.0246 - 1.0).abs() < 0.01, "{ga}");
 }
+
+#[test]
+fn simulated_zimm_sheet_gives_zilman_granek() {
+    // 256^2 tensionless Zimm sheet, window 0.5 .. 50 (two decades inside
+    // 1/Gamma(q_max) .. 1/Gamma(q_min)): the fitted stretched exponential has alpha
+    // within 0.03 of 2/3 and Gamma within 10% of Zilman–Granek (the finite box lowers it ~4%).
+    let obs = "[observe.scattering]\nk = [1.0]\nevery = 10\nmax_lag = 100\n";
+    let text = helfrich(
+        256,
+        256.0,
+        1.0,
+        0.0,
+        "kinetics = \"zimm\"\nviscosity = 1.0\ndt = 0.05",
+        "steps = 20200\nreplicas = 2\nseed = 5",
+        obs,
+    );
+    let secs = run(&text, &[]);
+    let s = section(&secs, "scattering");
+    let (a, g, ga) = (
+        data(s, "fit_alpha")[0],
+        data(s, "fit_gamma")[0],
+        data(s, "gamma_asymptotic")[0],
+    );
+    eprintln!(
+        "256^2 Zimm: alpha = {a:.4}, Gamma = {g:.5}, Zilman–Granek {ga:.5} (ratio {:.3})",
+        g / ga
+    );
+    assert!((a - 2.0 / 3.0).abs() < 0.03, "alpha {a}");
+    assert!(
+        (g / ga - 1.0).abs() < 0.10,
+        "Gamma {g} vs Zilman–Granek {ga}"
+    );
+}
