@@ -56,10 +56,10 @@ impl MsdSpec {
                     .sum()
             })
             .collect();
-        let samples = n_obs.saturating_sub(max_lag as u64);
+        // One sample per window of max_lag+1 observations.
         let nl = max_lag as u64 + 1;
-        let block_len =
-            block_len_for(factor * factor, samples, 256).max((4 * nl).min(samples.max(1)));
+        let per_window = factor.powf(nl as f64);
+        let block_len = block_len_for(per_window * per_window, n_obs / nl, 256);
         MsdSpec {
             component,
             component_name: component_name.into(),
@@ -81,32 +81,36 @@ impl MsdSpec {
 struct MsdAcc<'a> {
     spec: &'a MsdSpec,
     series: SeriesSet,
-    ring: Vec<Vec<Complex64>>,
-    seen: usize,
+    /// The current window's time origin; `pos` the lag reached (None: open one next).
+    origin: Vec<Complex64>,
+    pos: Option<usize>,
     buf: Vec<f64>,
 }
 
 impl Accumulator for MsdAcc<'_> {
+    /// Windows of max_lag+1 observations, one after another, each from its own time
+    /// origin: O(modes) work per observation whatever max_lag.
     fn observe(&mut self, x: &Fields) {
         let spec = self.spec;
-        let nl = spec.lags();
-        let slot = self.seen % nl;
-        self.ring[slot].copy_from_slice(&x.c[spec.component]);
-        self.seen += 1;
-        if self.seen < nl {
+        let field = &x.c[spec.component];
+        let Some(l) = self.pos else {
+            self.origin.copy_from_slice(field);
+            self.buf[0] = 0.0;
+            self.pos = Some(1);
             return;
+        };
+        self.buf[l] = field
+            .iter()
+            .zip(&self.origin)
+            .zip(&spec.weights)
+            .map(|((a, b), w)| w * (a - b).norm_sqr())
+            .sum();
+        if l == spec.max_lag {
+            self.series.parts[0].push(&self.buf);
+            self.pos = None;
+        } else {
+            self.pos = Some(l + 1);
         }
-        let now = &self.ring[slot];
-        for l in 0..nl {
-            let past = &self.ring[(slot + nl - l) % nl];
-            self.buf[l] = now
-                .iter()
-                .zip(past)
-                .zip(&spec.weights)
-                .map(|((a, b), w)| w * (a - b).norm_sqr())
-                .sum();
-        }
-        self.series.parts[0].push(&self.buf);
     }
     fn finish(self: Box<Self>) -> SeriesSet {
         let mut s = self.series;
@@ -129,8 +133,8 @@ impl ObserverSpec for MsdSpec {
         Box::new(MsdAcc {
             spec: self,
             series: self.empty(),
-            ring: vec![vec![Complex64::new(0.0, 0.0); self.weights.len()]; self.lags()],
-            seen: 0,
+            origin: vec![Complex64::new(0.0, 0.0); self.weights.len()],
+            pos: None,
             buf: vec![0.0; self.lags()],
         })
     }
@@ -156,7 +160,7 @@ impl ObserverSpec for MsdSpec {
         let zmax = z.iter().skip(1).fold(0.0f64, |a, b| a.max(b.abs()));
         let t = |l: usize| l as f64 * self.dt_lag;
         let mut r = format!(
-            "Height mean-square displacement <dh^2(t)> of a point ({} time origins in {} blocks)\n",
+            "Height mean-square displacement <dh^2(t)> of a point ({} windows, one time origin each, in {} blocks)\n",
             series.n_samples(),
             series.parts[0].n_blocks()
         );
@@ -215,11 +219,11 @@ impl ObserverSpec for MsdSpec {
         sec
     }
     fn memory_bytes(&self) -> usize {
-        self.lags() * self.weights.len() * 16
+        self.weights.len() * 24
     }
     fn describe(&self) -> String {
         format!(
-            "msd of {}: every {} steps, lags 0..{} ({:.4e} apart), block length {} time origins",
+            "msd of {}: every {} steps, windows of lags 0..{} ({:.4e} apart) one after another, block length {} windows",
             self.component_name, self.every, self.max_lag, self.dt_lag, self.block_len
         )
     }
