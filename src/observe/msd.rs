@@ -10,6 +10,32 @@ use crate::grid::ModeSet;
 use crate::integrate::Fields;
 use num_complex::Complex64;
 
+/// Per packed mode, multiplicity / A^2: the grid average of |dh(x)|^2 is
+/// sum_m w_m |dh_m|^2 (Parseval over the full plane).
+pub fn parseval_weights(ms: &ModeSet) -> Vec<f64> {
+    (0..ms.len())
+        .map(|m| ms.multiplicity(m) as f64 / (ms.area * ms.area))
+        .collect()
+}
+
+/// The exact finite-box MSD per lag, (2/A) sum_q (C(q,0) - C(q,t)) over the full
+/// plane, from the closed-form correlation `corr(m, t)` of each packed mode.
+pub fn finite_box_msd(
+    ms: &ModeSet,
+    corr: &dyn Fn(usize, f64) -> f64,
+    max_lag: usize,
+    dt_lag: f64,
+) -> Vec<f64> {
+    (0..=max_lag)
+        .map(|l| {
+            let t = l as f64 * dt_lag;
+            (0..ms.len())
+                .map(|m| 2.0 * ms.multiplicity(m) as f64 / ms.area * (corr(m, 0.0) - corr(m, t)))
+                .sum()
+        })
+        .collect()
+}
+
 pub struct MsdSpec {
     pub component: usize,
     pub component_name: String,
@@ -42,20 +68,8 @@ impl MsdSpec {
         n_obs: u64,
     ) -> Self {
         let dt_lag = every as f64 * dt;
-        let weights: Vec<f64> = (0..ms.len())
-            .map(|m| ms.multiplicity(m) as f64 / (ms.area * ms.area))
-            .collect();
-        let theory = (0..=max_lag)
-            .map(|l| {
-                let t = l as f64 * dt_lag;
-                // (1/A^2) sum 2 <|h_q|^2> (1 - e^{-Gamma t}) = (2/A) sum (C(0) - C(t)).
-                (0..ms.len())
-                    .map(|m| {
-                        2.0 * ms.multiplicity(m) as f64 / ms.area * (corr(m, 0.0) - corr(m, t))
-                    })
-                    .sum()
-            })
-            .collect();
+        let weights = parseval_weights(ms);
+        let theory = finite_box_msd(ms, &corr, max_lag, dt_lag);
         // One sample per window of max_lag+1 observations.
         let nl = max_lag as u64 + 1;
         let per_window = factor.powf(nl as f64);

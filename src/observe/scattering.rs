@@ -50,19 +50,8 @@ impl ScatteringSpec {
         n_obs: u64,
     ) -> Self {
         let dt_lag = every as f64 * dt;
-        let weights: Vec<f64> = (0..ms.len())
-            .map(|m| ms.multiplicity(m) as f64 / (ms.area * ms.area))
-            .collect();
-        let msd_theory = (0..=max_lag)
-            .map(|l| {
-                let t = l as f64 * dt_lag;
-                (0..ms.len())
-                    .map(|m| {
-                        2.0 * ms.multiplicity(m) as f64 / ms.area * (corr(m, 0.0) - corr(m, t))
-                    })
-                    .sum()
-            })
-            .collect();
+        let weights = super::msd::parseval_weights(ms);
+        let msd_theory = super::msd::finite_box_msd(ms, &corr, max_lag, dt_lag);
         // Default window: well inside 1/Gamma(q_max) .. 1/Gamma(q_min), clipped to the lags.
         let (slow, fast) = rates;
         let auto = (3.0 / fast, 1.0 / (3.0 * slow));
