@@ -36,6 +36,40 @@ pub fn finite_box_msd(
         .collect()
 }
 
+/// Grid average of (h(x,t) - h(x,0))^2 from the packed modes now and at the origin.
+pub fn displacement(now: &[Complex64], origin: &[Complex64], weights: &[f64]) -> f64 {
+    now.iter()
+        .zip(origin)
+        .zip(weights)
+        .map(|((a, b), w)| w * (a - b).norm_sqr())
+        .sum()
+}
+
+/// Consecutive windows of max_lag+1 observations: the lag the next observation
+/// fills, or None when it opens a new window at its own time origin.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Window {
+    pos: Option<usize>,
+}
+
+impl Window {
+    /// The lag of this observation (0 opens a window).
+    pub fn lag(&self) -> usize {
+        self.pos.unwrap_or(0)
+    }
+    /// Move on after an observation; true when it completed the window.
+    pub fn advance(&mut self, max_lag: usize) -> bool {
+        let l = self.lag();
+        if l == max_lag {
+            self.pos = None;
+            true
+        } else {
+            self.pos = Some(l + 1);
+            false
+        }
+    }
+}
+
 pub struct MsdSpec {
     pub component: usize,
     pub component_name: String,
@@ -95,9 +129,9 @@ impl MsdSpec {
 struct MsdAcc<'a> {
     spec: &'a MsdSpec,
     series: SeriesSet,
-    /// The current window's time origin; `pos` the lag reached (None: open one next).
+    /// The current window's time origin.
     origin: Vec<Complex64>,
-    pos: Option<usize>,
+    window: Window,
     buf: Vec<f64>,
 }
 
@@ -107,23 +141,13 @@ impl Accumulator for MsdAcc<'_> {
     fn observe(&mut self, x: &Fields) {
         let spec = self.spec;
         let field = &x.c[spec.component];
-        let Some(l) = self.pos else {
+        let l = self.window.lag();
+        if l == 0 {
             self.origin.copy_from_slice(field);
-            self.buf[0] = 0.0;
-            self.pos = Some(1);
-            return;
-        };
-        self.buf[l] = field
-            .iter()
-            .zip(&self.origin)
-            .zip(&spec.weights)
-            .map(|((a, b), w)| w * (a - b).norm_sqr())
-            .sum();
-        if l == spec.max_lag {
+        }
+        self.buf[l] = displacement(field, &self.origin, &spec.weights);
+        if self.window.advance(spec.max_lag) {
             self.series.parts[0].push(&self.buf);
-            self.pos = None;
-        } else {
-            self.pos = Some(l + 1);
         }
     }
     fn finish(self: Box<Self>) -> SeriesSet {
@@ -148,7 +172,7 @@ impl ObserverSpec for MsdSpec {
             spec: self,
             series: self.empty(),
             origin: vec![Complex64::new(0.0, 0.0); self.weights.len()],
-            pos: None,
+            window: Window::default(),
             buf: vec![0.0; self.lags()],
         })
     }

@@ -4,6 +4,7 @@
 //! prediction exp(-k^2 <dh^2(t)>/2) from the MSD measured in the same samples and
 //! from theory, and a stretched-exponential fit exp(-(Gamma t)^alpha).
 
+use super::msd::{Window, displacement};
 use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
 };
@@ -151,8 +152,7 @@ struct ScatteringAcc<'a> {
     now: Vec<Vec<Complex64>>,
     origin: Vec<Vec<Complex64>>,
     origin_modes: Vec<Complex64>,
-    /// Lag reached in the current window; None: the next observation opens one.
-    pos: Option<usize>,
+    window: Window,
     buf: Vec<f64>,
 }
 
@@ -172,36 +172,28 @@ impl Accumulator for ScatteringAcc<'_> {
                 *p = Complex64::new(c, s);
             }
         }
-        let Some(l) = self.pos else {
+        let l = self.window.lag();
+        if l == 0 {
             std::mem::swap(&mut self.origin, &mut self.now);
             self.origin_modes.copy_from_slice(field);
             for ik in 0..nk {
                 self.buf[ik * nl] = 1.0;
             }
             self.buf[nk * nl] = 0.0;
-            self.pos = Some(1);
-            return;
-        };
-        let npts = self.h.len() as f64;
-        for ik in 0..nk {
-            let s: f64 = self.now[ik]
-                .iter()
-                .zip(&self.origin[ik])
-                .map(|(a, b)| a.re * b.re + a.im * b.im)
-                .sum();
-            self.buf[ik * nl + l] = s / npts;
-        }
-        self.buf[nk * nl + l] = field
-            .iter()
-            .zip(&self.origin_modes)
-            .zip(&spec.weights)
-            .map(|((a, b), w)| w * (a - b).norm_sqr())
-            .sum();
-        if l == spec.max_lag {
-            self.series.parts[0].push(&self.buf);
-            self.pos = None;
         } else {
-            self.pos = Some(l + 1);
+            let npts = self.h.len() as f64;
+            for ik in 0..nk {
+                let s: f64 = self.now[ik]
+                    .iter()
+                    .zip(&self.origin[ik])
+                    .map(|(a, b)| a.re * b.re + a.im * b.im)
+                    .sum();
+                self.buf[ik * nl + l] = s / npts;
+            }
+            self.buf[nk * nl + l] = displacement(field, &self.origin_modes, &spec.weights);
+        }
+        if self.window.advance(spec.max_lag) {
+            self.series.parts[0].push(&self.buf);
         }
     }
     fn finish(self: Box<Self>) -> SeriesSet {
@@ -233,7 +225,7 @@ impl ObserverSpec for ScatteringSpec {
             now: vec![vec![Complex64::new(0.0, 0.0); npts]; nk],
             origin: vec![vec![Complex64::new(0.0, 0.0); npts]; nk],
             origin_modes: vec![Complex64::new(0.0, 0.0); self.ms.len()],
-            pos: None,
+            window: Window::default(),
             buf: vec![0.0; (nk + 1) * nl],
         })
     }
