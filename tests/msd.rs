@@ -48,8 +48,7 @@ fn msd_within_three_errors_of_the_finite_box_sum_at_every_lag() {
             "{label}: MSD off the finite-box sum by {zmax:.2} errors"
         );
         // The same data against the theory of a 15% wrong kinetic coefficient must fail.
-        let wrong_plan = plan(&text, &[wrong]);
-        let wrong_th: Vec<_> = wrong_plan.observers.iter().map(|o| o.theory()).collect();
+        let wrong_th = theory(&text, &[wrong]);
         let zw = max_abs_z(&secs, data(section(&wrong_th, "msd"), "dh2_theory"));
         eprintln!("{label} vs 15% wrong coefficient (must fail): largest |z| = {zw:.2}");
         assert!(
@@ -78,8 +77,7 @@ fn finite_box_sum_approaches_the_derived_power_laws() {
             "steps = 10",
             "[observe.msd]\nevery = 1\nmax_lag = 4\n",
         );
-        let p = plan(&text, &[]);
-        let secs: Vec<_> = p.observers.iter().map(|o| o.theory()).collect();
+        let secs = theory(&text, &[]);
         let m = section(&secs, "msd");
         let (exact, asym) = (data(m, "dh2_theory")[4], data(m, "dh2_asymptotic")[4]);
         let ratio = exact / asym;

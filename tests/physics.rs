@@ -130,8 +130,7 @@ fn relaxation_rates_match_theory_rouse_zimm_crossover() {
 #[test]
 fn rate_theory_is_lambda_times_energy() {
     // Distinct bins hold one |q|: the fitted theory rate must be Lambda(q) E(q) exactly.
-    let p = plan(&crossover_scene(), &[]);
-    let secs: Vec<_> = p.observers.iter().map(|o| o.theory()).collect();
+    let secs = theory(&crossover_scene(), &[]);
     let c = section(&secs, "correlation");
     for (q, r) in data(c, "q").iter().zip(data(c, "rate_theory")) {
         if r.is_finite() {
@@ -144,28 +143,29 @@ fn rate_theory_is_lambda_times_energy() {
 
 #[test]
 fn wrong_kinetic_coefficient_is_detected() {
-    // Simulate with friction 1.0 but compare with the theory of friction 1.25.
-    let measured = run(&rouse_scene(0.0), &[]);
-    let wrong = plan(&rouse_scene(0.0), &["dynamics.friction=1.25"]);
-    let th: Vec<_> = wrong.observers.iter().map(|o| o.theory()).collect();
-    let c = section(&measured, "correlation");
-    let z = zscores(
-        data(c, "rate"),
-        data(c, "rate_err"),
-        data(section(&th, "correlation"), "rate_theory"),
-    );
-    assert_inconsistent(&z, "rates vs a 25% wrong friction");
-    // Zimm with the wrong viscosity.
-    let measured = run(&zimm_scene(0.0), &[]);
-    let wrong = plan(&zimm_scene(0.0), &["dynamics.viscosity=1.2"]);
-    let th: Vec<_> = wrong.observers.iter().map(|o| o.theory()).collect();
-    let c = section(&measured, "correlation");
-    let z = zscores(
-        data(c, "rate"),
-        data(c, "rate_err"),
-        data(section(&th, "correlation"), "rate_theory"),
-    );
-    assert_inconsistent(&z, "rates vs a 20% wrong viscosity");
+    // Simulate with the scene's coefficient, compare with the theory of a wrong one.
+    for (scene, wrong, label) in [
+        (
+            rouse_scene(0.0),
+            "dynamics.friction=1.25",
+            "rates vs a 25% wrong friction",
+        ),
+        (
+            zimm_scene(0.0),
+            "dynamics.viscosity=1.2",
+            "rates vs a 20% wrong viscosity",
+        ),
+    ] {
+        let measured = run(&scene, &[]);
+        let th = theory(&scene, &[wrong]);
+        let c = section(&measured, "correlation");
+        let z = zscores(
+            data(c, "rate"),
+            data(c, "rate_err"),
+            data(section(&th, "correlation"), "rate_theory"),
+        );
+        assert_inconsistent(&z, label);
+    }
 }
 
 #[test]

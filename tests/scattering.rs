@@ -83,8 +83,7 @@ fn wrong_noise_amplitude_breaks_the_scattering_theory() {
     let text = scene("kinetics = \"zimm\"\nviscosity = 1.0", 32);
     let secs = run(&text, &["membrane.kT=1.1"]);
     let s = section(&secs, "scattering");
-    let th = plan(&text, &[]);
-    let ths: Vec<_> = th.observers.iter().map(|o| o.theory()).collect();
+    let ths = theory(&text, &[]);
     let st = data(section(&ths, "scattering"), "S_theory");
     let nl = data(s, "t").len();
     let i = nl / 2;
@@ -127,8 +126,7 @@ fn zilman_granek_rate_is_the_large_box_limit() {
         "steps = 2000",
         obs,
     );
-    let p = plan(&text, &[]);
-    let secs: Vec<_> = p.observers.iter().map(|o| o.theory()).collect();
+    let secs = theory(&text, &[]);
     let s = section(&secs, "scattering");
     let (g, ga, a) = (
         data(s, "gamma_theory")[0],

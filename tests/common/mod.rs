@@ -17,6 +17,15 @@ pub fn plan(text: &str, overrides: &[&str]) -> Plan {
     Plan::new(scene(text, overrides)).unwrap_or_else(|e| panic!("plan: {e}"))
 }
 
+/// The theory sections (no simulation) of a scene with overrides.
+pub fn theory(text: &str, overrides: &[&str]) -> Vec<Section> {
+    plan(text, overrides)
+        .observers
+        .iter()
+        .map(|o| o.theory())
+        .collect()
+}
+
 pub fn run_plan(p: &Plan) -> Vec<Section> {
     ensemble::run(p, 0..p.scene.run.replicas, &ProgressBar::hidden())
         .unwrap_or_else(|e| panic!("run: {e}"))
