@@ -1,15 +1,17 @@
-//! Throughput of the exact Ornstein–Uhlenbeck update against its floor, the cost
-//! of drawing the standard normals it consumes.
+//! Throughput of the normal generator and of the exact Ornstein–Uhlenbeck
+//! update against its floor, the cost of drawing the normals it consumes.
 //!
 //!     cargo bench --bench throughput
 //!
 //! Unit: one complex mode-update = one packed mode of one field advanced once
-//! (the unit of `Plan::mode_updates_per_replica`). The floor draws 2 normals per
-//! mode with rand_distr's StandardNormal on Xoshiro256++: the fastest of
-//! flicker's `Noise::normal`, `Noise::fill` and rand_distr's own sampler.
+//! (the unit of `Plan::mode_updates_per_replica`); it takes 2 normals. The floor
+//! of an update is the time `Noise::fill` takes to draw its normals alone, on
+//! the instruction set the update runs with. Every measurement is the best of
+//! several trials, the trials of a table taking turns, so that load from
+//! elsewhere on the machine hits all of them alike.
 
 use flicker::integrate::{Fields, Gap};
-use flicker::noise::Noise;
+use flicker::noise::{Level, Noise};
 use flicker::plan::Plan;
 use rayon::prelude::*;
 use std::hint::black_box;
@@ -45,176 +47,236 @@ max_lag = 40
 "#;
 
 /// Gap of every exact jump in this scene (precomputed by the plan).
-const GAP: u64 = 50;
+const GAP: Gap = Gap::Steps(50);
 const SEED: u64 = 12345;
+/// Target duration of one timed trial, seconds.
+const TRIAL: f64 = 0.15;
+const TRIALS: usize = 7;
 
-fn secs(t: Instant) -> f64 {
+fn plan(n: usize) -> Plan {
+    let text = SCENE.replace("n = 256", &format!("n = {n}"));
+    Plan::new(flicker::scene::parse(&text, "bench", "bench", &[]).expect("bench scene"))
+        .expect("bench plan")
+}
+
+/// Seconds per call of `f`, with the repetition count calibrated to TRIAL.
+struct Timer {
+    reps: usize,
+}
+
+impl Timer {
+    fn calibrate(mut f: impl FnMut()) -> Timer {
+        f();
+        let t = Instant::now();
+        let mut k = 0;
+        while t.elapsed().as_secs_f64() < 0.02 {
+            f();
+            k += 1;
+        }
+        let per = t.elapsed().as_secs_f64() / k as f64;
+        Timer {
+            reps: ((TRIAL / per) as usize).max(3),
+        }
+    }
+    fn time(&self, mut f: impl FnMut()) -> f64 {
+        let t = Instant::now();
+        for _ in 0..self.reps {
+            f();
+        }
+        t.elapsed().as_secs_f64() / self.reps as f64
+    }
+}
+
+/// Best (smallest) value of each column over TRIALS rounds of `round`.
+fn best<const K: usize>(mut round: impl FnMut() -> [f64; K]) -> [f64; K] {
+    let mut b = [f64::INFINITY; K];
+    for _ in 0..TRIALS {
+        for (b, v) in b.iter_mut().zip(round()) {
+            *b = b.min(v);
+        }
+    }
+    b
+}
+
+// ------------------------------------------------------------------ normals
+
+fn normals_table() {
+    const N: usize = 1 << 16;
+    let mut buf = vec![0.0; N];
+    let levels: Vec<Level> = Level::all().into_iter().filter(|l| l.available()).collect();
+    let mut gens: Vec<Noise> = levels.iter().map(|&l| Noise::with_level(SEED, 0, l)).collect();
+    use rand::{RngExt, SeedableRng};
+    let mut old = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(SEED);
+    let mut best_noise = Noise::for_replica(SEED, 0);
+    let t_old = Timer::calibrate(|| buf.iter_mut().for_each(|x| *x = old.sample(rand_distr::StandardNormal)));
+    let t_new = Timer::calibrate(|| best_noise.fill(&mut buf));
+    let ns = |s: f64| s / N as f64 * 1e9;
+    let mut rows = vec![0.0; levels.len() + 3];
+    let r = best::<8>(|| {
+        let mut out = [f64::INFINITY; 8];
+        out[0] = ns(t_old.time(|| {
+            for x in buf.iter_mut() {
+                *x = old.sample(rand_distr::StandardNormal);
+            }
+            black_box(&mut buf);
+        }));
+        for (i, g) in gens.iter_mut().enumerate() {
+            out[1 + i] = ns(t_new.time(|| {
+                g.fill(&mut buf);
+                black_box(&mut buf);
+            }));
+        }
+        let k = 1 + levels.len();
+        out[k] = ns(t_new.time(|| {
+            for x in buf.iter_mut() {
+                *x = best_noise.normal();
+            }
+            black_box(&mut buf);
+        }));
+        out[k + 1] = ns(t_new.time(|| {
+            for _ in 0..N / 1024 {
+                black_box(best_noise.batch(1024));
+            }
+        }));
+        out
+    });
+    rows.copy_from_slice(&r[..levels.len() + 3]);
+    println!("Normals (one thread), ns per normal:");
+    println!("{:<58} {:>8}", "", "ns");
+    println!("{:<58} {:>8.3}", "old: rand_distr StandardNormal on Xoshiro256++ (scalar)", rows[0]);
+    for (i, l) in levels.iter().enumerate() {
+        println!(
+            "{:<58} {:>8.3}   {:.2}x faster",
+            format!("new: Noise::fill, {l:?} build"),
+            rows[1 + i],
+            rows[0] / rows[1 + i]
+        );
+    }
+    let k = 1 + levels.len();
+    println!("{:<58} {:>8.3}", format!("new: Noise::normal one by one ({:?})", Level::best()), rows[k]);
+    println!("{:<58} {:>8.3}", format!("new: Noise::batch(1024) ({:?})", Level::best()), rows[k + 1]);
+    println!();
+}
+
+// ---------------------------------------------------------------- exact OU
+
+/// (seconds per update, seconds per equilibrium draw, seconds for the update's
+/// normals alone) on one thread.
+fn one_thread(p: &Plan, t: &Timer, replica: u64) -> [f64; 3] {
+    let ms = &p.modes;
+    let normals = 2 * ms.n_complex + (ms.len() - ms.n_complex);
+    let mut x = Fields::zeros(1, ms.len());
+    let mut noise = Noise::for_replica(SEED, replica);
+    let mut buf = vec![0.0; normals];
+    let upd = t.time(|| p.integrator.advance(&mut x, GAP, &mut noise));
+    let eq = t.time(|| p.equilibrium.apply(&mut x, ms.n_complex, &mut noise));
+    let floor = t.time(|| {
+        noise.fill(&mut buf);
+        black_box(&mut buf);
+    });
+    assert!(x.all_finite());
+    [upd, eq, floor]
+}
+
+/// Wall seconds for `replicas` replicas of `reps` updates each on a pool of
+/// `threads`.
+fn wall(p: &Plan, pool: &rayon::ThreadPool, replicas: usize, reps: usize) -> f64 {
+    let t = Instant::now();
+    pool.install(|| {
+        (0..replicas as u64).into_par_iter().for_each(|r| {
+            let mut x = Fields::zeros(1, p.modes.len());
+            let mut noise = Noise::for_replica(SEED, r);
+            for _ in 0..reps {
+                p.integrator.advance(&mut x, GAP, &mut noise);
+            }
+            black_box(&x);
+        })
+    });
     t.elapsed().as_secs_f64()
 }
 
-/// `reps` exact updates of one replica; returns elapsed seconds.
-fn run_replica(plan: &Plan, replica: u64, reps: usize) -> f64 {
-    let mut fields = Fields::zeros(1, plan.modes.len());
-    let mut noise = Noise::for_replica(SEED, replica);
-    let t = Instant::now();
-    for _ in 0..reps {
-        plan.integrator
-            .advance(&mut fields, Gap::Steps(GAP), &mut noise);
-    }
-    let s = secs(t);
-    black_box(&fields);
-    assert!(fields.all_finite());
-    s
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap()
 }
 
-/// Mode-updates/s of `threads` independent replicas on a pool of that size.
-fn rate_threads(plan: &Plan, threads: usize, reps: usize) -> f64 {
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    let t = Instant::now();
-    pool.install(|| {
-        (0..threads as u64).into_par_iter().for_each(|r| {
-            run_replica(plan, r, reps);
-        })
-    });
-    let s = secs(t);
-    (threads * reps * plan.modes.len()) as f64 / s
-}
-
-/// Seconds per normal, drawing through `Noise::normal` one at a time.
-fn floor_normal(n: usize, reps: usize) -> f64 {
-    let mut noise = Noise::for_replica(SEED, 0);
-    let t = Instant::now();
-    let mut acc = 0.0;
-    for _ in 0..reps {
-        for _ in 0..n {
-            acc += noise.normal();
+fn exact_ou_tables() {
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(2);
+    let (p1, p2) = (pool(1), pool(threads));
+    println!(
+        "Exact OU update ({:?} build), one replica per thread; floor = Noise::fill of the update's normals:",
+        Level::best()
+    );
+    println!(
+        "{:>5} {:>8} {:>10} {:>9} {:>12} {:>9} {:>10} {:>10} {:>9}",
+        "n", "modes", "us/update", "ns/mode", "mode-upd/s", "vs floor", "static/nrm", "2 threads", "par.eff."
+    );
+    let mut at256 = None;
+    for n in [64, 128, 256, 512, 1024] {
+        let p = plan(n);
+        let modes = p.modes.len();
+        let mut x = Fields::zeros(1, modes);
+        let mut noise = Noise::for_replica(SEED, 9);
+        let t = Timer::calibrate(|| p.integrator.advance(&mut x, GAP, &mut noise));
+        let reps = t.reps;
+        let [upd, eq, floor, w1, w2] = best::<5>(|| {
+            let [u, e, f] = one_thread(&p, &t, 0);
+            let w1 = wall(&p, &p1, 1, reps);
+            let w2 = wall(&p, &p2, threads, reps);
+            [u, e, f, w1, w2]
+        });
+        let rate = modes as f64 / upd;
+        let floor_rate = modes as f64 / floor;
+        let eff = w1 / w2; // same work per thread: ideal wall time is equal
+        println!(
+            "{:>5} {:>8} {:>10.1} {:>9.3} {:>12.3e} {:>8.1}% {:>10.2} {:>10.3e} {:>8.1}%",
+            n,
+            modes,
+            upd * 1e6,
+            upd / modes as f64 * 1e9,
+            rate,
+            100.0 * rate / floor_rate,
+            eq / floor,
+            threads as f64 * modes as f64 * reps as f64 / w2,
+            100.0 * eff
+        );
+        if n == 256 {
+            at256 = Some((rate, floor_rate, eq / floor, eff));
         }
     }
-    let s = secs(t);
-    black_box(acc);
-    s / (n * reps) as f64
-}
-
-/// Seconds per normal, drawing through `Noise::fill` into a reused buffer.
-fn floor_fill(n: usize, reps: usize) -> f64 {
-    let mut noise = Noise::for_replica(SEED, 0);
-    let mut buf = vec![0.0; n];
-    let t = Instant::now();
-    for _ in 0..reps {
-        noise.fill(&mut buf);
-        black_box(&mut buf);
-    }
-    let s = secs(t);
-    s / (n * reps) as f64
-}
-
-/// Seconds per normal from rand_distr's own `StandardNormal::sample` on
-/// rand_xoshiro's generator, called from this crate (the upstream sampler that
-/// flicker's `Noise` reproduces bit for bit), for reference.
-fn floor_upstream(n: usize, reps: usize) -> f64 {
-    use rand::{RngExt, SeedableRng};
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(SEED);
-    let mut buf = vec![0.0; n];
-    let t = Instant::now();
-    for _ in 0..reps {
-        for x in buf.iter_mut() {
-            *x = rng.sample(rand_distr::StandardNormal);
-        }
-        black_box(&mut buf);
-    }
-    let s = secs(t);
-    s / (n * reps) as f64
-}
-
-fn main() {
-    let scene = flicker::scene::parse(SCENE, "bench", "bench", &[]).expect("bench scene");
-    let plan = Plan::new(scene).expect("bench plan");
-    let modes = plan.modes.len();
-    let n_complex = plan.modes.n_complex;
-    let normals = 2 * n_complex + (modes - n_complex);
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-
-    // Calibrate repetitions to ~1.5 s per measurement, after a warm-up.
-    let warm = run_replica(&plan, 99, 200);
-    let per_update = warm / 200.0;
-    let reps = ((1.5 / per_update) as usize).max(10);
-    let floor_n = 2 * modes;
-    let warm_f = floor_fill(floor_n, 200) * (floor_n * 200) as f64;
-    let reps_f = ((1.5 / (warm_f / 200.0)) as usize).max(10);
-
-    // Trials rotate through the measurements so that load from elsewhere on the
-    // machine hits all of them alike; each reports its best trial.
-    let trials = 5;
-    let (mut ns_normal, mut ns_fill, mut ns_up, mut one, mut all) =
-        (f64::INFINITY, f64::INFINITY, f64::INFINITY, 0.0f64, 0.0f64);
-    for _ in 0..trials {
-        ns_up = ns_up.min(floor_upstream(floor_n, reps_f) * 1e9);
-        ns_normal = ns_normal.min(floor_normal(floor_n, reps_f) * 1e9);
-        ns_fill = ns_fill.min(floor_fill(floor_n, reps_f) * 1e9);
-        one = one.max(rate_threads(&plan, 1, reps));
-        all = all.max(rate_threads(&plan, threads, reps));
-    }
-    // The floor is the fastest way we have of drawing the same normals.
-    let ns_floor = ns_normal.min(ns_fill).min(ns_up);
-    let floor_rate = 1e9 / (2.0 * ns_floor);
-
+    let (rate, floor_rate, st, eff) = at256.expect("n = 256 measured");
     println!(
-        "exact OU update, n = 256 Helfrich scene: {modes} packed modes ({n_complex} complex), {normals} normals per update"
+        "n = 256: {rate:.3e} mode-updates/s per thread = {:.1}% of the floor ({floor_rate:.3e}, {:.3} ns/normal); \
+         static draw {st:.2}x its normals; {threads}-thread efficiency {:.1}%",
+        100.0 * rate / floor_rate,
+        1e9 / (2.0 * floor_rate),
+        100.0 * eff
     );
-    println!(
-        "{reps} updates per replica per measurement, best of {trials}; floor: {reps_f} x {floor_n} normals"
-    );
+    println!("(numpy reference per core: python3 benches/numpy_exact_ou.py)");
     println!();
-    println!("{:<44} {:>14} {:>12}", "", "mode-upd/s", "vs floor");
-    println!(
-        "{:<44} {:>14.4e} {:>12}",
-        format!("rand_distr sample ({ns_up:.3} ns/normal)"),
-        1e9 / (2.0 * ns_up),
-        ""
-    );
-    println!(
-        "{:<44} {:>14.4e} {:>12}",
-        format!("Noise::normal ({ns_normal:.3} ns/normal)"),
-        1e9 / (2.0 * ns_normal),
-        ""
-    );
-    println!(
-        "{:<44} {:>14.4e} {:>12}",
-        format!("Noise::fill   ({ns_fill:.3} ns/normal)"),
-        1e9 / (2.0 * ns_fill),
-        ""
-    );
-    println!(
-        "{:<44} {:>14.4e} {:>11.1}%",
-        "exact update, 1 thread",
-        one,
-        100.0 * one / floor_rate
-    );
-    println!(
-        "{:<44} {:>14.4e} {:>11.1}%",
-        format!(
-            "exact update, {threads} threads ({:.2e}/thread)",
-            all / threads as f64
-        ),
-        all,
-        100.0 * all / threads as f64 / floor_rate
-    );
+
+    // Replicas: more replicas than threads share the pool.
+    let p = plan(256);
+    let modes = p.modes.len();
+    let mut x = Fields::zeros(1, modes);
+    let mut noise = Noise::for_replica(SEED, 9);
+    let reps = Timer::calibrate(|| p.integrator.advance(&mut x, GAP, &mut noise)).reps / 2;
+    let counts = [1, 2, 4, 8];
+    let w = best::<4>(|| std::array::from_fn(|i| wall(&p, &p2, counts[i], reps) / counts[i] as f64));
+    println!("Replicas on {threads} threads, n = 256:");
+    println!("{:>9} {:>16} {:>14}", "replicas", "mode-upd/s", "per thread");
+    for (r, wr) in counts.iter().zip(w) {
+        let agg = modes as f64 * reps as f64 / wr;
+        println!("{:>9} {:>16.3e} {:>14.3e}", r, agg, agg / (*r).min(threads) as f64);
+    }
     println!();
-    println!("floor = {ns_floor:.3} ns/normal = {floor_rate:.4e} mode-updates/s per thread");
-    println!("ratio ours (1 thread) / floor = {:.3}", one / floor_rate);
-    observer_costs();
 }
+
+// ---------------------------------------------------------------- observers
 
 /// Cost of one observation of the real-space observers at n = 256, next to one
 /// exact update and one inverse real FFT of the field: scattering must not
 /// dominate a run.
 fn observer_costs() {
-    use flicker::integrate::Fields;
     let text = SCENE.to_string()
         + "\n[observe.scattering]\nk = [1.0]\nevery = 1\nmax_lag = 10\n\n[observe.msd]\nevery = 1\nmax_lag = 10\n";
     let plan = Plan::new(flicker::scene::parse(&text, "bench", "bench", &[]).expect("scene"))
@@ -232,38 +294,25 @@ fn observer_costs() {
         for _ in 0..reps {
             f();
         }
-        secs(t) / reps as f64
+        t.elapsed().as_secs_f64() / reps as f64
     };
     let plans = flicker::realspace::Plans::new(ms.n);
     let mut to_real = flicker::realspace::ToReal::new(&plans);
     let mut h = vec![0.0; ms.n * ms.n];
     let fft = time(&mut || to_real.transform(ms, &x.c[0], &mut h));
-    let update = time(&mut || {
-        plan.integrator
-            .advance(&mut x, flicker::integrate::Gap::Steps(1), &mut noise)
-    });
-    println!();
-    println!(
-        "observer cost per observation, n = {} (one k, 11 lags):",
-        ms.n
-    );
-    println!(
-        "{:<44} {:>10.3} ms",
-        "exact update (for scale)",
-        update * 1e3
-    );
-    println!(
-        "{:<44} {:>10.3} ms",
-        "inverse real FFT of the field",
-        fft * 1e3
-    );
+    let update = time(&mut || plan.integrator.advance(&mut x, Gap::Steps(1), &mut noise));
+    println!("Observer cost per observation, n = {} (one k, 11 lags):", ms.n);
+    println!("{:<44} {:>10.3} ms", "exact update (for scale)", update * 1e3);
+    println!("{:<44} {:>10.3} ms", "inverse real FFT of the field", fft * 1e3);
     for o in &plan.observers {
         let mut acc = o.start();
         let t = time(&mut || acc.observe(&x));
-        println!(
-            "{:<44} {:>10.3} ms",
-            format!("{} observation", o.name()),
-            t * 1e3
-        );
+        println!("{:<44} {:>10.3} ms", format!("{} observation", o.name()), t * 1e3);
     }
+}
+
+fn main() {
+    normals_table();
+    exact_ou_tables();
+    observer_costs();
 }

@@ -113,6 +113,8 @@ struct Core {
     scratch: Box<Scratch>,
 }
 
+/// Cache-line aligned: whole-vector stores of raw words never straddle lines.
+#[repr(align(64))]
 struct Scratch {
     words: [u64; BLOCK],
     missed: [u8; BLOCK],

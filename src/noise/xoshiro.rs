@@ -90,8 +90,11 @@ impl Xoshiro {
 }
 
 /// [`LANES`] Xoshiro256++ streams. The state is stored word-major
-/// (`s[w][lane]`), so one step of all lanes is a few vector instructions.
+/// (`s[w][lane]`), so one step of all lanes is a few vector instructions;
+/// cache-line aligned, so that no vector load or store of it straddles two
+/// lines (a split store cannot be forwarded to the next step's load).
 #[derive(Clone, Debug, PartialEq, Eq)]
+#[repr(align(64))]
 pub struct Lanes {
     s: [[u64; LANES]; 4],
     /// Always [`LANES`]. Kept as data so that the lane loop in [`Lanes::fill`]
