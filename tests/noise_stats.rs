@@ -35,7 +35,8 @@ fn phi(x: f64) -> f64 {
 // ---------------------------------------------------------------- erf, erfc
 
 #[test]
-fn erf_and_erfc_match_40_digit_values() {
+#[allow(clippy::excessive_precision)] // reference values as printed, 20 digits
+fn erf_and_erfc_match_30_digit_values() {
     // (x, erfc x, erf x) from a 30-digit evaluation.
     let table = [
         (0.1, 0.887_537_083_981_715_1, 0.112_462_916_018_284_89),
@@ -100,7 +101,8 @@ fn moments_match_and_wrong_moments_are_seen() {
     assert!(!rejects(&z), "mean, var, skew, kurt z = {z:?}");
 
     // Each defect must push its own statistic past the threshold.
-    let defects: [(&str, usize, Box<dyn Fn(f64) -> f64>); 3] = [
+    type Defect = (&'static str, usize, Box<dyn Fn(f64) -> f64>);
+    let defects: [Defect; 3] = [
         ("mean 0.002", 0, Box::new(|v| v + 0.002)),
         ("variance 1.02", 1, Box::new(|v| v * 1.02f64.sqrt())),
         ("skewed", 2, Box::new(|v| v + 0.005 * (v * v - 1.0))),
