@@ -190,6 +190,29 @@ pub trait Integrator: Send + Sync {
     fn jumps(&self) -> bool;
 }
 
+/// x <- d x + b (z_re + i z_im) for a run of complex modes of a 1x1 block.
+/// A run whose d are all zero (an equilibrium draw; modes fully decorrelated
+/// over the step) is written as x = b z without reading x: the same numbers for
+/// any finite x.
+#[inline(always)]
+fn affine_1x1(x: &mut [Complex64], d: &[f64], b: &[f64], zn: &[f64]) {
+    let zn = zn.chunks_exact(2);
+    if d.iter().fold(0u64, |a, &v| a | (v.to_bits() << 1)) == 0 {
+        // D = 0 (an independent draw): x = B z, without reading x.
+        for ((z, &bb), zn) in x.iter_mut().zip(b).zip(zn) {
+            *z = Complex64::new(bb * zn[0], bb * zn[1]);
+        }
+        return;
+    }
+    for (((z, &dd), &bb), zn) in x.iter_mut().zip(d).zip(b).zip(zn) {
+        // A subnormal decay factor (a ring of fast modes at some n) costs a
+        // microcode assist per product: flush it to zero.
+        let dd = if dd.abs() >= f64::MIN_POSITIVE { dd } else { 0.0 };
+        z.re = z.re * dd + bb * zn[0];
+        z.im = z.im * dd + bb * zn[1];
+    }
+}
+
 /// Apply x <- D x + B z for every mode of one block (the affine map shared by the
 /// exact integrator and by equilibrium draws). For complex modes the real and
 /// imaginary parts get independent normals and B already carries the 1/sqrt(2).
@@ -214,23 +237,8 @@ pub fn apply_affine(
         let mut k = 0;
         noise.stream(2 * fc.len(), 2 * CHUNK, #[inline(always)] |zn| {
             let len = zn.len() / 2;
-            let (fc, dc, bc) = (&mut fc[k..k + len], &dc[k..k + len], &bc[k..k + len]);
+            affine_1x1(&mut fc[k..k + len], &dc[k..k + len], &bc[k..k + len], zn);
             k += len;
-            let zn = zn.chunks_exact(2);
-            if dc.iter().fold(0u64, |a, &v| a | (v.to_bits() << 1)) == 0 {
-                // D = 0 (an independent draw): x = B z, without reading x.
-                for ((z, &bb), zn) in fc.iter_mut().zip(bc).zip(zn) {
-                    *z = Complex64::new(bb * zn[0], bb * zn[1]);
-                }
-                return;
-            }
-            for (((z, &dd), &bb), zn) in fc.iter_mut().zip(dc).zip(bc).zip(zn) {
-                // A subnormal decay factor (a ring of fast modes at some n)
-                // costs a microcode assist per product: flush it to zero.
-                let dd = if dd.abs() >= f64::MIN_POSITIVE { dd } else { 0.0 };
-                z.re = z.re * dd + bb * zn[0];
-                z.im = z.im * dd + bb * zn[1];
-            }
         });
         for ((z, &dd), &bb) in fr.iter_mut().zip(dr).zip(br) {
             z.re = z.re * dd + bb * noise.normal();
