@@ -226,7 +226,9 @@ fn exact_ou_tables() {
         });
         let rate = modes as f64 / upd;
         let floor_rate = modes as f64 / floor;
-        let eff = w1 / w2; // same work per thread: ideal wall time is equal
+        // The same work per thread: ideally the same wall time as one replica on
+        // one thread (the faster of the two one-thread measurements).
+        let eff = (upd * reps as f64).min(w1) / w2;
         println!(
             "{:>5} {:>8} {:>10.1} {:>9.3} {:>12.3e} {:>8.1}% {:>10.2} {:>10.3e} {:>8.1}%",
             n,

@@ -117,7 +117,7 @@ struct Core {
 #[repr(align(64))]
 struct Scratch {
     words: [u64; BLOCK],
-    missed: [u8; BLOCK],
+    missed: [u64; BLOCK / 64],
 }
 
 impl Core {
@@ -140,8 +140,8 @@ fn generate_with<const MARKED: bool>(c: &mut Core, out: &mut [f64]) {
         let n = chunk.len();
         c.lanes.fill(&mut words[..n]);
         if MARKED {
-            if ziggurat::transform_marked(c.tables, &words[..n], chunk, &mut missed[..n]) {
-                ziggurat::fix_marked(c.tables, &words[..n], chunk, &missed[..n], &mut c.side);
+            if ziggurat::transform_marked(c.tables, &words[..n], chunk, missed) {
+                ziggurat::fix_marked(c.tables, &words[..n], chunk, missed, &mut c.side);
             }
         } else {
             ziggurat::transform_branchy(c.tables, &words[..n], chunk, &mut c.side);
@@ -238,7 +238,7 @@ impl Noise {
                 level,
                 scratch: Box::new(Scratch {
                     words: [0; BLOCK],
-                    missed: [0; BLOCK],
+                    missed: [0; BLOCK / 64],
                 }),
             },
             buf: vec![0.0; BLOCK],

@@ -131,31 +131,30 @@ pub fn transform_branchy(t: &Tables, words: &[u64], out: &mut [f64], side: &mut 
 }
 
 /// Words to candidates without branches (vectorisable with gathers), marking
-/// the words that missed the fast path in `missed`; returns whether any did.
+/// the words that missed the fast path in `missed`, one bit per word (bit l
+/// of `missed[c]` for word 64c + l); returns whether any did.
 #[inline(always)]
-pub fn transform_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &mut [u8]) -> bool {
-    let mut any = 0u8;
-    for ((o, m), &w) in out.iter_mut().zip(missed.iter_mut()).zip(words) {
-        *o = candidate(t, w);
-        let bad = (!fast(t, w)) as u8;
-        *m = bad;
-        any |= bad;
+pub fn transform_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &mut [u64]) -> bool {
+    let mut any = 0u64;
+    for ((o, w), m) in out.chunks_mut(64).zip(words.chunks(64)).zip(missed.iter_mut()) {
+        let mut bits = 0u64;
+        for (l, (o, &w)) in o.iter_mut().zip(w).enumerate() {
+            *o = candidate(t, w);
+            bits |= ((!fast(t, w)) as u64) << l;
+        }
+        *m = bits;
+        any |= bits;
     }
     any != 0
 }
 
 /// Resolve the words marked by [`transform_marked`], in order.
 #[inline(always)]
-pub fn fix_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &[u8], side: &mut Xoshiro) {
-    const W: usize = 8;
-    for (c, m) in missed.chunks(W).enumerate() {
-        let mut bits = if m.len() == W {
-            u64::from_le_bytes(m.try_into().expect("chunk of 8"))
-        } else {
-            m.iter().enumerate().fold(0u64, |a, (k, &b)| a | (b as u64) << (8 * k))
-        };
+pub fn fix_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &[u64], side: &mut Xoshiro) {
+    for (c, &m) in missed.iter().enumerate().take(words.len().div_ceil(64)) {
+        let mut bits = m;
         while bits != 0 {
-            let j = c * W + (bits.trailing_zeros() / 8) as usize;
+            let j = 64 * c + bits.trailing_zeros() as usize;
             out[j] = resolve(t, words[j], side);
             bits &= bits - 1;
         }
