@@ -208,10 +208,50 @@ impl Core {
     }
 }
 
+/// A growable buffer of f64 whose first element sits on a cache line, so that
+/// whole-vector loads and stores of it never straddle two lines.
+struct AlignedBuf {
+    v: Vec<f64>,
+    off: usize,
+    len: usize,
+}
+
+impl AlignedBuf {
+    fn new(len: usize) -> Self {
+        let mut b = AlignedBuf { v: Vec::new(), off: 0, len: 0 };
+        b.grow_to(len);
+        b
+    }
+
+    /// At least `len` elements, keeping the current ones.
+    fn grow_to(&mut self, len: usize) {
+        if len <= self.len {
+            return;
+        }
+        let mut v = vec![0.0; len + 7];
+        let off = (64 - v.as_ptr() as usize % 64) % 64 / 8;
+        v[off..off + self.len].copy_from_slice(self);
+        (self.v, self.off, self.len) = (v, off, len);
+    }
+}
+
+impl std::ops::Deref for AlignedBuf {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.v[self.off..self.off + self.len]
+    }
+}
+
+impl std::ops::DerefMut for AlignedBuf {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        &mut self.v[self.off..self.off + self.len]
+    }
+}
+
 pub struct Noise {
     core: Core,
     /// Normals drawn and not yet used are `buf[pos..end]`.
-    buf: Vec<f64>,
+    buf: AlignedBuf,
     pos: usize,
     end: usize,
 }
@@ -241,7 +281,7 @@ impl Noise {
                     missed: [0; BLOCK / 64],
                 }),
             },
-            buf: vec![0.0; BLOCK],
+            buf: AlignedBuf::new(BLOCK),
             pos: 0,
             end: 0,
         }
@@ -256,9 +296,7 @@ impl Noise {
     pub fn sync_from(&mut self, other: &Noise) {
         self.core.sync_from(&other.core);
         let left = &other.buf[other.pos..other.end];
-        if self.buf.len() < left.len() {
-            self.buf.resize(left.len(), 0.0);
-        }
+        self.buf.grow_to(left.len());
         self.buf[..left.len()].copy_from_slice(left);
         self.pos = 0;
         self.end = left.len();
@@ -268,9 +306,7 @@ impl Noise {
     #[inline(never)]
     fn refill(&mut self) {
         debug_assert_eq!(self.pos, self.end);
-        if self.buf.len() < BLOCK {
-            self.buf.resize(BLOCK, 0.0);
-        }
+        self.buf.grow_to(BLOCK);
         self.core.generate(&mut self.buf[..BLOCK]);
         self.pos = 0;
         self.end = BLOCK;
@@ -305,9 +341,7 @@ impl Noise {
             for i in 0..avail {
                 self.buf[i] = self.buf[self.pos + i];
             }
-            if self.buf.len() < avail + need {
-                self.buf.resize(avail + need, 0.0);
-            }
+            self.buf.grow_to(avail + need);
             let out = &mut self.buf[avail..avail + need];
             match HOW {
                 DISPATCH => self.core.generate(out),
