@@ -178,21 +178,36 @@ fn one_thread(p: &Plan, t: &Timer, replica: u64) -> [f64; 3] {
     [upd, eq, floor]
 }
 
-/// Wall seconds for `replicas` replicas of `reps` updates each on a pool of
-/// `threads`.
-fn wall(p: &Plan, pool: &rayon::ThreadPool, replicas: usize, reps: usize) -> f64 {
+/// This thread's time on a CPU so far, seconds (Linux schedstat; else None).
+/// Unlike wall time it does not grow while another job holds the core.
+fn cpu_time() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+}
+
+/// (wall seconds, largest on-CPU seconds of one replica) for `replicas`
+/// replicas of `reps` updates each on `pool`.
+fn wall(p: &Plan, pool: &rayon::ThreadPool, replicas: usize, reps: usize) -> (f64, f64) {
     let t = Instant::now();
-    pool.install(|| {
-        (0..replicas as u64).into_par_iter().for_each(|r| {
-            let mut x = Fields::zeros(1, p.modes.len());
-            let mut noise = Noise::for_replica(SEED, r);
-            for _ in 0..reps {
-                p.integrator.advance(&mut x, GAP, &mut noise);
-            }
-            black_box(&x);
-        })
+    let cpu = pool.install(|| {
+        (0..replicas as u64)
+            .into_par_iter()
+            .map(|r| {
+                let mut x = Fields::zeros(1, p.modes.len());
+                let mut noise = Noise::for_replica(SEED, r);
+                let (c0, t0) = (cpu_time(), Instant::now());
+                for _ in 0..reps {
+                    p.integrator.advance(&mut x, GAP, &mut noise);
+                }
+                black_box(&x);
+                match (c0, cpu_time()) {
+                    (Some(a), Some(b)) => b - a,
+                    _ => t0.elapsed().as_secs_f64(),
+                }
+            })
+            .reduce(|| 0.0, f64::max)
     });
-    t.elapsed().as_secs_f64()
+    (t.elapsed().as_secs_f64(), cpu)
 }
 
 fn pool(threads: usize) -> rayon::ThreadPool {
@@ -207,8 +222,8 @@ fn exact_ou_tables() {
         Level::best()
     );
     println!(
-        "{:>5} {:>8} {:>10} {:>9} {:>12} {:>9} {:>10} {:>10} {:>9}",
-        "n", "modes", "us/update", "ns/mode", "mode-upd/s", "vs floor", "static/nrm", "2 threads", "par.eff."
+        "{:>5} {:>8} {:>10} {:>9} {:>12} {:>9} {:>10} {:>11} {:>9} {:>9}",
+        "n", "modes", "us/update", "ns/mode", "mode-upd/s", "vs floor", "static/nrm", "2 threads", "par.eff.", "cpu-eff."
     );
     let mut at256 = None;
     for n in [64, 128, 256, 512, 1024] {
@@ -218,19 +233,22 @@ fn exact_ou_tables() {
         let mut noise = Noise::for_replica(SEED, 9);
         let t = Timer::calibrate(|| p.integrator.advance(&mut x, GAP, &mut noise));
         let reps = t.reps;
-        let [upd, eq, floor, w1, w2] = best::<5>(|| {
+        let [upd, eq, floor, w1, w2, c1, c2] = best::<7>(|| {
             let [u, e, f] = one_thread(&p, &t, 0);
-            let w1 = wall(&p, &p1, 1, reps);
-            let w2 = wall(&p, &p2, threads, reps);
-            [u, e, f, w1, w2]
+            let (w1, c1) = wall(&p, &p1, 1, reps);
+            let (w2, c2) = wall(&p, &p2, threads, reps);
+            [u, e, f, w1, w2, c1, c2]
         });
         let rate = modes as f64 / upd;
         let floor_rate = modes as f64 / floor;
         // The same work per thread: ideally the same wall time as one replica on
         // one thread (the faster of the two one-thread measurements).
         let eff = (upd * reps as f64).min(w1) / w2;
+        // The same from on-CPU time: what the threads cost each other (memory,
+        // caches), without the time other jobs on the machine took.
+        let cpu_eff = (upd * reps as f64).min(c1) / c2;
         println!(
-            "{:>5} {:>8} {:>10.1} {:>9.3} {:>12.3e} {:>8.1}% {:>10.2} {:>10.3e} {:>8.1}%",
+            "{:>5} {:>8} {:>10.1} {:>9.3} {:>12.3e} {:>8.1}% {:>10.2} {:>11.3e} {:>8.1}% {:>8.1}%",
             n,
             modes,
             upd * 1e6,
@@ -239,7 +257,8 @@ fn exact_ou_tables() {
             100.0 * rate / floor_rate,
             eq / floor,
             threads as f64 * modes as f64 * reps as f64 / w2,
-            100.0 * eff
+            100.0 * eff,
+            100.0 * cpu_eff
         );
         if n == 256 {
             at256 = Some((rate, floor_rate, eq / floor, eff));
@@ -263,7 +282,7 @@ fn exact_ou_tables() {
     let mut noise = Noise::for_replica(SEED, 9);
     let reps = Timer::calibrate(|| p.integrator.advance(&mut x, GAP, &mut noise)).reps / 2;
     let counts = [1, 2, 4, 8];
-    let w = best::<4>(|| std::array::from_fn(|i| wall(&p, &p2, counts[i], reps) / counts[i] as f64));
+    let w = best::<4>(|| std::array::from_fn(|i| wall(&p, &p2, counts[i], reps).0 / counts[i] as f64));
     println!("Replicas on {threads} threads, n = 256:");
     println!("{:>9} {:>16} {:>14}", "replicas", "mode-upd/s", "per thread");
     for (r, wr) in counts.iter().zip(w) {
