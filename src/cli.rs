@@ -1,4 +1,4 @@
-//! Command line: `flicker run | check | theory | fit | tradeoff | merge`.
+//! Command line: `flicker run | check | theory | fit | tradeoff | merge | dispersion`.
 
 use crate::ensemble;
 use crate::error::{Error, Result};
@@ -84,6 +84,8 @@ pub enum Command {
     Fit(crate::fit::FitArgs),
     /// Speed versus accuracy: run the scene with each integrator over a range of dt.
     Tradeoff(crate::tradeoff::TradeoffArgs),
+    /// Dispersion relation omega(q) of a planar membrane between two fluids (docs/dispersion.md).
+    Dispersion(crate::dispersion::DispersionArgs),
 }
 
 /// Run the parsed command; errors carry their exit code.
@@ -112,6 +114,7 @@ pub fn execute(cli: Cli) -> Result<()> {
         }
         Command::Fit(a) => crate::fit::run(&a),
         Command::Tradeoff(t) => with_pool(t.scene.threads, || crate::tradeoff::command(&t)),
+        Command::Dispersion(d) => crate::dispersion::command(&d),
     }
 }
 

@@ -5,6 +5,7 @@
 //! [`observe::Section`]s -> HDF5 ([`io::h5`]) and the summary ([`report`]).
 
 pub mod cli;
+pub mod dispersion;
 pub mod ensemble;
 pub mod error;
 pub mod fit;

@@ -266,3 +266,162 @@ pub fn figure(sections: &[Section], title: &str) -> String {
     );
     s
 }
+
+/// One curve of a [`LinePanel`]: NaN or non-positive values break the line.
+pub struct Series<'a> {
+    pub label: String,
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub color: &'static str,
+    pub dashed: bool,
+}
+
+/// A log-log panel of curves with a legend and labelled vertical markers.
+pub struct LinePanel<'a> {
+    pub title: String,
+    pub xlabel: String,
+    pub ylabel: String,
+    pub series: Vec<Series<'a>>,
+    /// (x, label) drawn as grey dotted vertical lines.
+    pub marks: Vec<(f64, String)>,
+}
+
+/// Colours for successive curves.
+pub const PALETTE: [&str; 6] = [
+    "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b",
+];
+
+fn line_panel(p: &LinePanel, x0: f64) -> String {
+    let mut s = String::new();
+    let ok = |x: f64, y: f64| x.is_finite() && x > 0.0 && y.is_finite() && y > 0.0;
+    let pts = || {
+        p.series
+            .iter()
+            .flat_map(|c| c.x.iter().zip(c.y).filter(|(x, y)| ok(**x, **y)))
+    };
+    let (Some((xl, xh)), Some((yl, yh))) = (
+        log_range(pts().map(|(x, _)| *x)),
+        log_range(pts().map(|(_, y)| *y)),
+    ) else {
+        return s;
+    };
+    let (pw, ph) = (W - M.0 - M.1, H - M.2 - M.3);
+    let fx = |x: f64| x0 + M.0 + (x.log10() - xl) / (xh - xl) * pw;
+    let fy = |y: f64| M.2 + ph - (y.log10() - yl) / (yh - yl) * ph;
+    s += &format!(
+        "<rect x='{}' y='{}' width='{pw}' height='{ph}' fill='none' stroke='#333'/>\n",
+        x0 + M.0,
+        M.2
+    );
+    s += &format!(
+        "<text x='{}' y='24' font-size='14' text-anchor='middle'>{}</text>\n",
+        x0 + M.0 + pw / 2.0,
+        esc(&p.title)
+    );
+    // At most about 8 labelled decades per axis.
+    let step = |lo: f64, hi: f64| (((hi - lo) / 8.0).ceil() as i32).max(1);
+    let sx = step(xl, xh);
+    for d in (xl as i32..=xh as i32).step_by(sx as usize) {
+        let x = fx(10f64.powi(d));
+        s += &format!(
+            "<line x1='{x:.2}' y1='{}' x2='{x:.2}' y2='{}' stroke='#ccc'/>\n<text x='{x:.2}' y='{}' font-size='11' text-anchor='middle'>1e{d}</text>\n",
+            M.2,
+            M.2 + ph,
+            M.2 + ph + 16.0
+        );
+    }
+    let sy = step(yl, yh);
+    for d in (yl as i32..=yh as i32).step_by(sy as usize) {
+        let y = fy(10f64.powi(d));
+        s += &format!(
+            "<line x1='{}' y1='{y:.2}' x2='{}' y2='{y:.2}' stroke='#ccc'/>\n<text x='{}' y='{:.2}' font-size='11' text-anchor='end'>1e{d}</text>\n",
+            x0 + M.0,
+            x0 + M.0 + pw,
+            x0 + M.0 - 4.0,
+            y + 4.0
+        );
+    }
+    s += &format!(
+        "<text x='{}' y='{}' font-size='12' text-anchor='middle'>{}</text>\n",
+        x0 + M.0 + pw / 2.0,
+        H - 12.0,
+        esc(&p.xlabel)
+    );
+    s += &format!(
+        "<text x='{}' y='{}' font-size='12' text-anchor='middle' transform='rotate(-90 {} {})'>{}</text>\n",
+        x0 + 16.0,
+        M.2 + ph / 2.0,
+        x0 + 16.0,
+        M.2 + ph / 2.0,
+        esc(&p.ylabel)
+    );
+    for (x, label) in &p.marks {
+        if !(x.is_finite() && *x > 0.0) || x.log10() < xl || x.log10() > xh {
+            continue;
+        }
+        let xx = fx(*x);
+        s += &format!(
+            "<line x1='{xx:.2}' y1='{}' x2='{xx:.2}' y2='{}' stroke='#777' stroke-dasharray='2,3'/>\n<text x='{:.2}' y='{}' font-size='10' fill='#555'>{}</text>\n",
+            M.2,
+            M.2 + ph,
+            xx + 3.0,
+            M.2 + ph - 6.0,
+            esc(label)
+        );
+    }
+    for (k, c) in p.series.iter().enumerate() {
+        let dash = if c.dashed {
+            " stroke-dasharray='6,3'"
+        } else {
+            ""
+        };
+        let mut run: Vec<String> = Vec::new();
+        let flush = |run: &mut Vec<String>, s: &mut String| {
+            if run.len() > 1 {
+                *s += &format!(
+                    "<polyline points='{}' fill='none' stroke='{}' stroke-width='1.6'{dash}/>\n",
+                    run.join(" "),
+                    c.color
+                );
+            }
+            run.clear();
+        };
+        for (x, y) in c.x.iter().zip(c.y) {
+            if ok(*x, *y) {
+                run.push(format!("{:.2},{:.2}", fx(*x), fy(*y)));
+            } else {
+                flush(&mut run, &mut s);
+            }
+        }
+        flush(&mut run, &mut s);
+        let ly = M.2 + 14.0 + 14.0 * k as f64;
+        s += &format!(
+            "<line x1='{:.2}' y1='{ly:.2}' x2='{:.2}' y2='{ly:.2}' stroke='{}' stroke-width='1.6'{dash}/>\n<text x='{:.2}' y='{:.2}' font-size='10'>{}</text>\n",
+            x0 + M.0 + 8.0,
+            x0 + M.0 + 30.0,
+            c.color,
+            x0 + M.0 + 34.0,
+            ly + 3.5,
+            esc(&c.label)
+        );
+    }
+    s
+}
+
+/// SVG of log-log line panels side by side, with a caption.
+pub fn lines_figure(panels: &[LinePanel], caption: &str) -> String {
+    let width = W * panels.len().max(1) as f64;
+    let mut s = format!(
+        "<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{}' font-family='sans-serif'>\n<rect width='100%' height='100%' fill='white'/>\n",
+        H + 20.0
+    );
+    for (i, p) in panels.iter().enumerate() {
+        s += &line_panel(p, i as f64 * W);
+    }
+    s += &format!(
+        "<text x='10' y='{}' font-size='11' fill='#555'>{}</text>\n</svg>\n",
+        H + 12.0,
+        esc(caption)
+    );
+    s
+}

@@ -249,6 +249,17 @@ pub fn load(path: &Path, overrides: &[String]) -> Result<Scene> {
 
 /// Parse scene text. `file` names the source in messages, `name` the scene.
 pub fn parse(text: &str, file: &str, name: &str, overrides: &[String]) -> Result<Scene> {
+    with_reader(text, file, overrides, |r| read_scene(r, name, overrides))
+}
+
+/// Parse TOML text, apply the overrides, refuse unknown keys, then hand the
+/// key reader to `read`.
+fn with_reader<T>(
+    text: &str,
+    file: &str,
+    overrides: &[String],
+    read: impl FnOnce(&Reader) -> Result<T>,
+) -> Result<T> {
     let mut root: Table = toml::from_str(text).map_err(|e| {
         let line = e.span().map(|s| line_of(text, s.start));
         let msg = e
@@ -281,7 +292,7 @@ pub fn parse(text: &str, file: &str, name: &str, overrides: &[String]) -> Result
     };
     // Unknown keys first: a typo (`kapa`) is reported as itself, not as the key it hides.
     r.check_unknown()?;
-    read_scene(&r, name, overrides)
+    read(&r)
 }
 
 /// Every key a scene may contain, by dotted path. Tables are the prefixes.
@@ -326,6 +337,11 @@ const SCHEMA: &[&str] = &[
     "observe.response.max_lag",
     "observe.response.q_min",
     "observe.response.q_max",
+    // `flicker dispersion` only (src/dispersion/)
+    "fluid.density",
+    "dispersion.q_min",
+    "dispersion.q_max",
+    "dispersion.points",
 ];
 
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
@@ -756,6 +772,14 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     for t in ["membrane", "box", "dynamics", "run", "observe"] {
         r.has_table(t)?;
     }
+    for t in ["fluid", "dispersion"] {
+        if r.lookup(t).is_some() {
+            return Err(Error::input(format!(
+                "{}: [{t}] is only used by `flicker dispersion` (remove it from scenes for run, check and theory)",
+                r.at(t)
+            )));
+        }
+    }
     // Each model adds its name here and a ModelKind.
     let model = match r.choice(
         "membrane.model",
@@ -1182,6 +1206,217 @@ fn read_director(r: &Reader, model: ModelKind) -> Result<Option<DirectorSpec>> {
         tilt_modulus,
         dynamics,
     }))
+}
+
+/// A scene for `flicker dispersion`: the membrane, the fluid on both sides and the
+/// q range. No grid, run, kinetics or integrator.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DispersionScene {
+    pub name: String,
+    pub file: String,
+    pub membrane: Membrane,
+    /// Fluid density rho on each side [mass/length^3 = energy time^2/length^5].
+    pub density: f64,
+    /// Fluid viscosity eta on each side [energy time/length^3].
+    pub viscosity: f64,
+    pub q_min: f64,
+    pub q_max: f64,
+    /// Log-spaced wave numbers from q_min to q_max.
+    pub points: usize,
+    pub overrides: Vec<String>,
+    pub resolved: String,
+}
+
+/// Most wave numbers a dispersion scene may ask for.
+pub const MAX_DISPERSION_POINTS: u64 = 100_000;
+
+/// Read and validate a `flicker dispersion` scene, applying overrides first.
+pub fn load_dispersion(path: &Path, overrides: &[String]) -> Result<DispersionScene> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => Error::input(format!("{file}: scene file not found")),
+        _ => Error::input(format!("{file}: cannot read scene file: {e}")),
+    })?;
+    let name = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "scene".into());
+    parse_dispersion(&text, &file, &name, overrides)
+}
+
+/// Parse a dispersion scene's text (see [`load_dispersion`]).
+pub fn parse_dispersion(
+    text: &str,
+    file: &str,
+    name: &str,
+    overrides: &[String],
+) -> Result<DispersionScene> {
+    with_reader(text, file, overrides, |r| {
+        read_dispersion_scene(r, name, overrides)
+    })
+}
+
+fn read_dispersion_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<DispersionScene> {
+    for t in ["membrane", "fluid", "dynamics", "dispersion"] {
+        r.has_table(t)?;
+    }
+    // Keys of simulation scenes that a dispersion relation has no use for.
+    for k in [
+        "box",
+        "run",
+        "observe",
+        "dynamics.kinetics",
+        "dynamics.friction",
+        "dynamics.integrator",
+        "dynamics.dt",
+        "dynamics.allow_unstable",
+    ] {
+        if r.lookup(k).is_some() {
+            return Err(Error::input(format!(
+                "{}: {k} is not used by `flicker dispersion` (it reads [membrane], [fluid], [dispersion], dynamics.viscosity and the director keys)",
+                r.at(k)
+            )));
+        }
+    }
+    let model = match r.choice(
+        "membrane.model",
+        &["elastic-surface", "director"],
+        Some("elastic-surface"),
+        "the membrane model",
+    )? {
+        "director" => ModelKind::Director,
+        _ => ModelKind::ElasticSurface,
+    };
+    let kappa = r.f64(
+        "membrane.kappa",
+        None,
+        Range::Positive,
+        "bending rigidity, energy units",
+    )?;
+    let kt = r.f64("membrane.kT", Some(1.0), Range::Positive, "thermal energy")?;
+    let director = read_director(r, model)?;
+    let density = r.f64(
+        "fluid.density",
+        None,
+        Range::Positive,
+        "fluid density rho on each side, mass per volume",
+    )?;
+    let viscosity = r.f64(
+        "dynamics.viscosity",
+        None,
+        Range::Positive,
+        "fluid viscosity eta on each side, energy time per volume",
+    )?;
+    let q_min = r.f64(
+        "dispersion.q_min",
+        None,
+        Range::Positive,
+        "smallest wave number, 1/length",
+    )?;
+    let q_max = r.f64(
+        "dispersion.q_max",
+        None,
+        Range::Positive,
+        "largest wave number, 1/length",
+    )?;
+    if q_max <= q_min {
+        let v = r.lookup("dispersion.q_max").unwrap();
+        return Err(r.bad(
+            "dispersion.q_max",
+            v,
+            &format!("> dispersion.q_min = {q_min:e}"),
+        ));
+    }
+    let points = r.u64("dispersion.points", Some(200), 2, MAX_DISPERSION_POINTS, "")? as usize;
+    // Every wave number in range must be stable: gamma*(q_min) > 0 (gamma* grows with q).
+    let tension = r.f64("membrane.tension", Some(0.0), Range::Any, "surface tension")?;
+    let kq2 = kappa * q_min * q_min;
+    let (floor, doc) = match &director {
+        None => (-kq2, "-kappa*q_min^2"),
+        Some(d) => (
+            -d.tilt_modulus * kq2 / (d.tilt_modulus + kq2),
+            "-k2*kappa*q_min^2/(k2 + kappa*q_min^2)",
+        ),
+    };
+    if tension <= floor {
+        let v = r.lookup("membrane.tension").unwrap();
+        return Err(r.bad(
+            "membrane.tension",
+            v,
+            &format!(
+                "> {doc} = {floor:.6e} with q_min = dispersion.q_min: below it the effective tension is negative and the flat membrane unstable"
+            ),
+        ));
+    }
+    let mut scene = DispersionScene {
+        name: name.to_string(),
+        file: r.file.to_string(),
+        membrane: Membrane {
+            model,
+            kappa,
+            tension,
+            kt,
+            director,
+        },
+        density,
+        viscosity,
+        q_min,
+        q_max,
+        points,
+        overrides: overrides.to_vec(),
+        resolved: String::new(),
+    };
+    scene.resolved = resolved_dispersion_toml(&scene);
+    Ok(scene)
+}
+
+/// A dispersion scene with every default filled in, as TOML (stored in the output).
+pub fn resolved_dispersion_toml(s: &DispersionScene) -> String {
+    let f = |x: f64| format!("{x:e}");
+    let m = &s.membrane;
+    let mut out = format!(
+        "# resolved dispersion scene '{}' (from {})\n",
+        s.name, s.file
+    );
+    for o in &s.overrides {
+        out += &format!("# --set {o}\n");
+    }
+    out += &format!(
+        "[membrane]\nmodel = \"{}\"\nkappa = {}\ntension = {}\nkT = {}\n",
+        m.model.name(),
+        f(m.kappa),
+        f(m.tension),
+        f(m.kt)
+    );
+    if let Some(d) = &m.director {
+        out += &format!("tilt_modulus = {}\n", f(d.tilt_modulus));
+    }
+    out += &format!("\n[fluid]\ndensity = {}\n", f(s.density));
+    out += &format!("\n[dynamics]\nviscosity = {}\n", f(s.viscosity));
+    match m.director.as_ref().map(|d| d.dynamics) {
+        Some(DirectorDynamics::Slaved) => out += "director = \"slaved\"\n",
+        Some(DirectorDynamics::Frictional { friction }) => {
+            out += &format!(
+                "director = \"frictional\"\ndirector_friction = {}\n",
+                f(friction)
+            )
+        }
+        Some(DirectorDynamics::Inertial { friction, inertia }) => {
+            out += &format!(
+                "director = \"inertial\"\ndirector_friction = {}\ndirector_inertia = {}\n",
+                f(friction),
+                f(inertia)
+            )
+        }
+        None => {}
+    }
+    out += &format!(
+        "\n[dispersion]\nq_min = {}\nq_max = {}\npoints = {}\n",
+        f(s.q_min),
+        f(s.q_max),
+        s.points
+    );
+    out
 }
 
 /// The scene with every default filled in, as TOML.

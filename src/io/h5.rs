@@ -42,8 +42,33 @@ fn write_file(tmp: &Path, meta: &Meta, sections: &[Section]) -> Result<()> {
     for (k, v) in &meta.integers {
         f.set_attr_numeric(k, v).map_err(&e)?;
     }
+    // Groups by path, so a section "a/b" nests in the group of section "a".
+    let mut groups: std::collections::HashMap<String, rust_hdf5::H5Group> =
+        std::collections::HashMap::new();
     for s in sections {
-        let g = f.create_group(&s.group).map_err(&e)?;
+        let mut path = String::new();
+        for part in s.group.split('/').filter(|p| !p.is_empty()) {
+            let child = if path.is_empty() {
+                part.to_string()
+            } else {
+                format!("{path}/{part}")
+            };
+            if !groups.contains_key(&child) {
+                let g = match groups.get(&path) {
+                    Some(parent) => parent.create_group(part),
+                    None => f.create_group(part),
+                }
+                .map_err(&e)?;
+                groups.insert(child.clone(), g);
+            }
+            path = child;
+        }
+        let Some(g) = groups.get(&path) else {
+            return Err(Error::runtime(format!(
+                "{}: empty group name",
+                tmp.display()
+            )));
+        };
         for (name, data) in &s.datasets {
             match data {
                 Data::F64(v) => {
@@ -61,6 +86,18 @@ fn write_file(tmp: &Path, meta: &Meta, sections: &[Section]) -> Result<()> {
                         .create(name)
                         .map_err(&e)?;
                     ds.write_raw(v).map_err(&e)?;
+                }
+                Data::F64xN(v, shape) => {
+                    let ds = g
+                        .new_dataset::<f64>()
+                        .shape(shape.as_slice())
+                        .create(name)
+                        .map_err(&e)?;
+                    ds.write_raw(v).map_err(&e)?;
+                }
+                Data::Strings(v) => {
+                    let refs: Vec<&str> = v.iter().map(|s| s.as_str()).collect();
+                    g.write_vlen_strings(name, &refs).map_err(&e)?;
                 }
                 Data::U64(v) => {
                     let ds = g

@@ -20,6 +20,10 @@ pub enum Data {
     /// Row-major [rows, cols].
     F64x2(Vec<f64>, usize, usize),
     U64(Vec<u64>),
+    /// Row-major, any rank: the values and the shape.
+    F64xN(Vec<f64>, Vec<usize>),
+    /// Variable-length UTF-8 strings (1-D).
+    Strings(Vec<String>),
 }
 
 /// One observer's results: an HDF5 group, its attributes, and the summary text.
@@ -50,7 +54,7 @@ impl Section {
             .iter()
             .find(|(n, _)| n == name)
             .and_then(|(_, d)| match d {
-                Data::F64(v) | Data::F64x2(v, _, _) => Some(v.as_slice()),
+                Data::F64(v) | Data::F64x2(v, _, _) | Data::F64xN(v, _) => Some(v.as_slice()),
                 _ => None,
             })
     }
