@@ -193,36 +193,79 @@ impl Params {
 
     /// All physical roots at q, least damped first. Each complex pair (omega,
     /// -conj(omega)) is listed once, with Re omega > 0; overdamped roots have f0 = 0.
+    ///
+    /// The squared polynomial's roots are candidates; each is polished by Newton
+    /// steps on the unsquared relation f(w) = s A(w) + B(w) = 0 with the decaying
+    /// branch s = sqrt(1 - i w), Re s >= 0 (A = 2 w^2 D - c N, B = c N), which is
+    /// well conditioned where the polynomial is not (|w| >> 1, the inviscid limit),
+    /// and kept if f vanishes there: the squaring's spurious roots satisfy -s A + B = 0.
     pub fn roots(&self, m: Model, q: f64) -> Vec<Root> {
         let (p, n, d, c) = self.dispersion_poly(m, q);
         let wv = self.viscous_rate(q);
         let Some(ws) = p.roots() else {
             return vec![];
         };
+        let one = C::new(1.0, 0.0);
+        let i = C::new(0.0, 1.0);
+        let b = n.scale(C::new(c, 0.0));
+        let a = d.shift(2).scale(C::new(2.0, 0.0)).add(&b.scale(-one));
+        let (da, db) = (poly::derivative(&a), poly::derivative(&b));
+        // f/w (w = 0 solves f trivially) and a scale of its terms, for a relative test.
+        let f = |w: C| {
+            let s = (one - i * w).sqrt();
+            let (av, bv) = (a.eval(w), b.eval(w));
+            ((s * av + bv) / w, ((s * av).norm() + bv.norm()) / w.norm(), s)
+        };
         let mut out: Vec<Root> = Vec::new();
-        for w in ws {
-            let dw = d.eval(w);
-            if w == C::default() || dw == C::default() {
+        for mut w in ws {
+            if w == C::default() || d.eval(w) == C::default() {
                 continue;
             }
-            let mu = n.eval(w) * c / dw;
-            let s = mu / (mu - 2.0 * w * w);
-            if !s.is_finite() || s.re <= 1e-8 * s.norm() {
+            let (mut fv, _, _) = f(w);
+            for _ in 0..30 {
+                let s = (one - i * w).sqrt();
+                let df = -i / (2.0 * s) * a.eval(w) + s * da.eval(w) + db.eval(w);
+                // d(f/w)/dw = f'/w - (f/w)/w
+                let cand = w - fv / (df / w - fv / w);
+                if !cand.is_finite() {
+                    break;
+                }
+                let (fc, _, _) = f(cand);
+                if fc.norm() < fv.norm() {
+                    w = cand;
+                    fv = fc;
+                } else {
+                    break;
+                }
+            }
+            let (fv, scale, s) = f(w);
+            if !(fv.norm() <= 1e-9 * scale) || s.re <= 1e-6 * s.norm() {
                 continue; // spurious (squaring) or on the cut: flow would not decay
             }
-            if (s * s - (C::new(1.0, 0.0) - C::new(0.0, 1.0) * w)).norm() > 1e-6 * (1.0 + w.norm())
+            let omega = w * wv;
+            let root = if omega.re.abs() <= REAL_TOL * omega.norm() {
+                if -w.im >= 1.0 {
+                    // Overdamped faster than the viscous rate: m would be imaginary
+                    // (no decaying flow); within tolerance of the cut, not a mode.
+                    continue;
+                }
+                Root {
+                    omega: C::new(0.0, omega.im),
+                    s,
+                }
+            } else if omega.re > 0.0 {
+                Root { omega, s }
+            } else {
+                continue;
+            };
+            // A candidate the polish moved onto a root already found.
+            if out
+                .iter()
+                .any(|r| (r.omega - root.omega).norm() <= 1e-12 * root.omega.norm())
             {
                 continue;
             }
-            let omega = w * wv;
-            if omega.re.abs() <= REAL_TOL * omega.norm() {
-                out.push(Root {
-                    omega: C::new(0.0, omega.im),
-                    s,
-                });
-            } else if omega.re > 0.0 {
-                out.push(Root { omega, s });
-            }
+            out.push(root);
         }
         out.sort_by(|a, b| a.damping().total_cmp(&b.damping()));
         out

@@ -122,7 +122,8 @@ impl Poly {
     }
 }
 
-fn derivative(p: &Poly) -> Poly {
+/// p'(z).
+pub fn derivative(p: &Poly) -> Poly {
     Poly(
         p.0.iter()
             .enumerate()
