@@ -104,11 +104,17 @@ fn normals_table() {
     const N: usize = 1 << 16;
     let mut buf = vec![0.0; N];
     let levels: Vec<Level> = Level::all().into_iter().filter(|l| l.available()).collect();
-    let mut gens: Vec<Noise> = levels.iter().map(|&l| Noise::with_level(SEED, 0, l)).collect();
+    let mut gens: Vec<Noise> = levels
+        .iter()
+        .map(|&l| Noise::with_level(SEED, 0, l))
+        .collect();
     use rand::{RngExt, SeedableRng};
     let mut old = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(SEED);
     let mut best_noise = Noise::for_replica(SEED, 0);
-    let t_old = Timer::calibrate(|| buf.iter_mut().for_each(|x| *x = old.sample(rand_distr::StandardNormal)));
+    let t_old = Timer::calibrate(|| {
+        buf.iter_mut()
+            .for_each(|x| *x = old.sample(rand_distr::StandardNormal))
+    });
     let t_new = Timer::calibrate(|| best_noise.fill(&mut buf));
     let ns = |s: f64| s / N as f64 * 1e9;
     let mut rows = vec![0.0; levels.len() + 3];
@@ -143,7 +149,10 @@ fn normals_table() {
     rows.copy_from_slice(&r[..levels.len() + 3]);
     println!("Normals (one thread), ns per normal:");
     println!("{:<58} {:>8}", "", "ns");
-    println!("{:<58} {:>8.3}", "old: rand_distr StandardNormal on Xoshiro256++ (scalar)", rows[0]);
+    println!(
+        "{:<58} {:>8.3}",
+        "old: rand_distr StandardNormal on Xoshiro256++ (scalar)", rows[0]
+    );
     for (i, l) in levels.iter().enumerate() {
         println!(
             "{:<58} {:>8.3}   {:.2}x faster",
@@ -153,8 +162,16 @@ fn normals_table() {
         );
     }
     let k = 1 + levels.len();
-    println!("{:<58} {:>8.3}", format!("new: Noise::normal one by one ({:?})", Level::best()), rows[k]);
-    println!("{:<58} {:>8.3}", format!("new: Noise::batch(1024) ({:?})", Level::best()), rows[k + 1]);
+    println!(
+        "{:<58} {:>8.3}",
+        format!("new: Noise::normal one by one ({:?})", Level::best()),
+        rows[k]
+    );
+    println!(
+        "{:<58} {:>8.3}",
+        format!("new: Noise::batch(1024) ({:?})", Level::best()),
+        rows[k + 1]
+    );
     println!();
 }
 
@@ -211,11 +228,17 @@ fn wall(p: &Plan, pool: &rayon::ThreadPool, replicas: usize, reps: usize) -> (f6
 }
 
 fn pool(threads: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap()
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
 }
 
 fn exact_ou_tables() {
-    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1).min(2);
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1)
+        .min(2);
     let (p1, p2) = (pool(1), pool(threads));
     println!(
         "Exact OU update ({:?} build), one replica per thread; floor = Noise::fill of the update's normals:",
@@ -223,7 +246,16 @@ fn exact_ou_tables() {
     );
     println!(
         "{:>5} {:>8} {:>10} {:>9} {:>12} {:>9} {:>10} {:>11} {:>9} {:>9}",
-        "n", "modes", "us/update", "ns/mode", "mode-upd/s", "vs floor", "static/nrm", "2 threads", "par.eff.", "cpu-eff."
+        "n",
+        "modes",
+        "us/update",
+        "ns/mode",
+        "mode-upd/s",
+        "vs floor",
+        "static/nrm",
+        "2 threads",
+        "par.eff.",
+        "cpu-eff."
     );
     let mut at256 = None;
     for n in [64, 128, 256, 512, 1024] {
@@ -282,12 +314,21 @@ fn exact_ou_tables() {
     let mut noise = Noise::for_replica(SEED, 9);
     let reps = Timer::calibrate(|| p.integrator.advance(&mut x, GAP, &mut noise)).reps / 2;
     let counts = [1, 2, 4, 8];
-    let w = best::<4>(|| std::array::from_fn(|i| wall(&p, &p2, counts[i], reps).0 / counts[i] as f64));
+    let w =
+        best::<4>(|| std::array::from_fn(|i| wall(&p, &p2, counts[i], reps).0 / counts[i] as f64));
     println!("Replicas on {threads} threads, n = 256:");
-    println!("{:>9} {:>16} {:>14}", "replicas", "mode-upd/s", "per thread");
+    println!(
+        "{:>9} {:>16} {:>14}",
+        "replicas", "mode-upd/s", "per thread"
+    );
     for (r, wr) in counts.iter().zip(w) {
         let agg = modes as f64 * reps as f64 / wr;
-        println!("{:>9} {:>16.3e} {:>14.3e}", r, agg, agg / (*r).min(threads) as f64);
+        println!(
+            "{:>9} {:>16.3e} {:>14.3e}",
+            r,
+            agg,
+            agg / (*r).min(threads) as f64
+        );
     }
     println!();
 }
@@ -322,13 +363,28 @@ fn observer_costs() {
     let mut h = vec![0.0; ms.n * ms.n];
     let fft = time(&mut || to_real.transform(ms, &x.c[0], &mut h));
     let update = time(&mut || plan.integrator.advance(&mut x, Gap::Steps(1), &mut noise));
-    println!("Observer cost per observation, n = {} (one k, 11 lags):", ms.n);
-    println!("{:<44} {:>10.3} ms", "exact update (for scale)", update * 1e3);
-    println!("{:<44} {:>10.3} ms", "inverse real FFT of the field", fft * 1e3);
+    println!(
+        "Observer cost per observation, n = {} (one k, 11 lags):",
+        ms.n
+    );
+    println!(
+        "{:<44} {:>10.3} ms",
+        "exact update (for scale)",
+        update * 1e3
+    );
+    println!(
+        "{:<44} {:>10.3} ms",
+        "inverse real FFT of the field",
+        fft * 1e3
+    );
     for o in &plan.observers {
         let mut acc = o.start();
         let t = time(&mut || acc.observe(&x));
-        println!("{:<44} {:>10.3} ms", format!("{} observation", o.name()), t * 1e3);
+        println!(
+            "{:<44} {:>10.3} ms",
+            format!("{} observation", o.name()),
+            t * 1e3
+        );
     }
 }
 

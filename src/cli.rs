@@ -1,5 +1,6 @@
 //! Command line: `flicker run | check | theory | fit | tradeoff | merge`.
 
+use crate::checkpoint::{self, signal::Stop};
 use crate::ensemble;
 use crate::error::{Error, Result};
 use crate::io::h5::{self, Meta};
@@ -52,6 +53,13 @@ pub enum Command {
         /// `flicker merge` (default output results/<scene>.replicas-START-END.h5).
         #[arg(long, value_name = "START..END")]
         replicas: Option<String>,
+        /// Checkpoint file (default <output>.checkpoint), written every
+        /// run.checkpoint_every and on SIGINT/SIGTERM.
+        #[arg(long, value_name = "PATH")]
+        checkpoint: Option<PathBuf>,
+        /// Go on from a checkpoint of this scene (same seed, --set and --replicas).
+        #[arg(long, value_name = "CHECKPOINT")]
+        resume: Option<PathBuf>,
     },
     /// Combine slices written by `run --replicas` into the file of the whole ensemble.
     Merge {
@@ -95,7 +103,19 @@ pub fn execute(cli: Cli) -> Result<()> {
             quiet,
             force,
             replicas,
-        } => with_pool(scene.threads, || run(&scene, out, quiet, force, replicas)),
+            checkpoint,
+            resume,
+        } => with_pool(scene.threads, || {
+            run(&RunArgs {
+                scene: &scene,
+                out,
+                quiet,
+                force,
+                replicas,
+                checkpoint,
+                resume,
+            })
+        }),
         Command::Merge {
             parts,
             out,
@@ -167,30 +187,54 @@ pub fn meta(plan: &Plan, replicas: std::ops::Range<u64>) -> Meta {
     }
 }
 
-fn run(
-    a: &SceneArgs,
+/// `flicker run`'s options.
+struct RunArgs<'a> {
+    scene: &'a SceneArgs,
     out: Option<PathBuf>,
     quiet: bool,
     force: bool,
     replicas: Option<String>,
-) -> Result<()> {
-    let plan = load_plan(a)?;
+    checkpoint: Option<PathBuf>,
+    resume: Option<PathBuf>,
+}
+
+fn run(a: &RunArgs) -> Result<()> {
+    let plan = load_plan(a.scene)?;
     let n = plan.scene.run.replicas;
-    let reps = match &replicas {
+    let reps = match &a.replicas {
         Some(t) => crate::merge::parse_range(t, n)?,
         None => 0..n,
     };
     let slice = reps != (0..n);
-    let path = out.unwrap_or_else(|| {
+    let path = a.out.clone().unwrap_or_else(|| {
         if slice {
             default_out(&plan, &format!(".replicas-{}-{}", reps.start, reps.end))
         } else {
             default_out(&plan, "")
         }
     });
-    crate::io::prepare_output(&path, force)?;
+    let ckpt = a
+        .checkpoint
+        .clone()
+        .unwrap_or_else(|| checkpoint::default_path(&path));
+    let resumed = match &a.resume {
+        Some(r) => {
+            let l = checkpoint::read(r)?;
+            l.check_matches(&plan.scene.resolved, &reps)?;
+            Some(l)
+        }
+        None => None,
+    };
+    if resumed.is_none() && ckpt.exists() && !a.force {
+        return Err(Error::input(format!(
+            "{}: a checkpoint of an earlier run is there: go on with --resume {}, or pass --force to start again",
+            ckpt.display(),
+            ckpt.display()
+        )));
+    }
+    crate::io::prepare_output(&path, a.force)?;
     let total = plan.scene.run.steps.saturating_mul(reps.end - reps.start);
-    let pb = if quiet {
+    let pb = if a.quiet {
         ProgressBar::hidden()
     } else {
         ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
@@ -201,7 +245,27 @@ fn run(
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let outcome = ensemble::run(&plan, reps.clone(), &pb)?;
+    let control = ensemble::Control {
+        every: plan.scene.run.checkpoint_every,
+        checkpoint: Some(ckpt.clone()),
+        stop: Stop::install()?,
+        resume: resumed.as_ref(),
+    };
+    let Some(outcome) = ensemble::run_with(&plan, reps.clone(), &pb, &control)? else {
+        pb.abandon();
+        let sig = control.stop.requested().unwrap_or(0);
+        return Err(Error::Stopped(
+            format!(
+                "stopped by {} after {} of {} replica-steps; checkpoint written to {}; go on with: {}",
+                checkpoint::signal::name(sig),
+                pb.position(),
+                total,
+                ckpt.display(),
+                resume_command(a, &ckpt)
+            ),
+            sig,
+        ));
+    };
     pb.finish_and_clear();
     let mut m = meta(&plan, reps);
     m.numbers
@@ -211,9 +275,13 @@ fn run(
         // A slice keeps its replicas' blocks, so `flicker merge` can finish the job.
         sections.extend(crate::merge::state_sections(&plan, &outcome.pools));
     }
-    h5::write(&path, &m, &sections, force)?;
+    h5::write(&path, &m, &sections, a.force)?;
     write_figure(&plan, &outcome.sections, &path)?;
-    if quiet {
+    // The result supersedes the checkpoint.
+    if ckpt.exists() {
+        let _ = std::fs::remove_file(&ckpt);
+    }
+    if a.quiet {
         println!("{}", path.display());
     } else {
         print!(
@@ -222,6 +290,35 @@ fn run(
         );
     }
     Ok(())
+}
+
+/// The command line that goes on from the checkpoint.
+fn resume_command(a: &RunArgs, ckpt: &Path) -> String {
+    let q = |p: &Path| {
+        let s = p.display().to_string();
+        if s.contains(|c: char| c.is_whitespace() || "'\"$`\\".contains(c)) {
+            format!("'{}'", s.replace('\'', "'\\''"))
+        } else {
+            s
+        }
+    };
+    let mut cmd = format!("flicker run {} --resume {}", q(&a.scene.scene), q(ckpt));
+    for s in &a.scene.set {
+        cmd += &format!(" --set {}", q(Path::new(s)));
+    }
+    if let Some(r) = &a.replicas {
+        cmd += &format!(" --replicas {r}");
+    }
+    if let Some(o) = &a.out {
+        cmd += &format!(" --out {}", q(o));
+    }
+    if let Some(c) = &a.checkpoint {
+        cmd += &format!(" --checkpoint {}", q(c));
+    }
+    if a.force {
+        cmd += " --force";
+    }
+    cmd
 }
 
 /// The SVG figure beside an HDF5 result.

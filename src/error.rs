@@ -1,4 +1,5 @@
-//! Two kinds of failure, two exit codes: bad input (2) and runtime/I-O (1).
+//! Two kinds of failure, two exit codes: bad input (2) and runtime/I-O (1); and
+//! a run stopped by SIGINT/SIGTERM after checkpointing (128 + the signal).
 
 use std::fmt;
 
@@ -8,6 +9,8 @@ pub enum Error {
     Input(String),
     /// Something failed while running or writing (I/O, blow-up).
     Runtime(String),
+    /// Stopped by a signal after writing a checkpoint: exit 128 + the signal.
+    Stopped(String, i32),
 }
 
 impl Error {
@@ -17,10 +20,19 @@ impl Error {
     pub fn runtime(msg: impl Into<String>) -> Self {
         Error::Runtime(msg.into())
     }
+    /// The same kind of error with its message rewritten (e.g. a context prefix).
+    pub fn map_message(self, f: impl FnOnce(String) -> String) -> Self {
+        match self {
+            Error::Input(m) => Error::Input(f(m)),
+            Error::Runtime(m) => Error::Runtime(f(m)),
+            Error::Stopped(m, s) => Error::Stopped(f(m), s),
+        }
+    }
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input(_) => 2,
             Error::Runtime(_) => 1,
+            Error::Stopped(_, sig) => 128 + sig,
         }
     }
 }
@@ -28,7 +40,7 @@ impl Error {
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Error::Input(m) | Error::Runtime(m) => f.write_str(m),
+            Error::Input(m) | Error::Runtime(m) | Error::Stopped(m, _) => f.write_str(m),
         }
     }
 }

@@ -4,6 +4,7 @@
 //! integrator, observers) -> [`ensemble::run`] over replicas -> reduced
 //! [`observe::Section`]s -> HDF5 ([`io::h5`]) and the summary ([`report`]).
 
+pub mod checkpoint;
 pub mod cli;
 pub mod ensemble;
 pub mod error;

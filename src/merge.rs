@@ -198,10 +198,13 @@ pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Resul
                 p.file, p.version, first.file, first.version
             )));
         }
-        if p.scene != first.scene {
+        if let Some(diff) = crate::scene::physics_difference(&first.scene, &p.scene) {
             return Err(Error::input(format!(
-                "{}: its scene differs from {}'s (same scene, overrides and seed required)",
-                p.file, first.file
+                "{}: its scene differs from {}'s ({}; same scene, overrides and seed required)",
+                p.file,
+                first.file,
+                diff.replace(" there,", " in the first,")
+                    .replace(" here", " in this one")
             )));
         }
     }

@@ -449,10 +449,17 @@ impl Plan {
     }
 
     pub fn schedule(&self) -> Schedule {
-        Schedule::new(
+        self.schedule_from(0)
+    }
+
+    /// The observation times after step `from`.
+    pub fn schedule_from(&self, from: u64) -> Schedule {
+        let mut s = Schedule::new(
             self.observers.iter().map(|o| o.every()).collect(),
             self.scene.run.steps,
-        )
+        );
+        s.cur = from;
+        s
     }
 
     /// Number of observation times: multiples of any observer's `every` in
@@ -611,6 +618,13 @@ impl Plan {
         for o in &self.observers {
             out += &format!("  {}\n", o.describe());
         }
+        let cadence = match run.checkpoint_every {
+            Some(e) => format!("{} and on SIGINT/SIGTERM", e.describe()),
+            None => "on SIGINT/SIGTERM only (run.checkpoint_every sets a cadence)".into(),
+        };
+        out += &format!(
+            "checkpoints: {cadence}, to <output>.checkpoint unless --checkpoint; replicas pause only between observations\n"
+        );
         for n in &self.notes {
             out += &format!("note: {n}\n");
         }

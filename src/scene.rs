@@ -131,6 +131,8 @@ pub struct Run {
     pub replicas: u64,
     pub seed: u64,
     pub initial: Initial,
+    /// How often to write the checkpoint; `None`: only when stopped by a signal.
+    pub checkpoint_every: Option<crate::checkpoint::Every>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -307,6 +309,7 @@ const SCHEMA: &[&str] = &[
     "run.replicas",
     "run.seed",
     "run.initial",
+    "run.checkpoint_every",
     "observe.spectrum.every",
     "observe.spectrum.bins",
     "observe.spectrum.director",
@@ -618,6 +621,43 @@ impl Reader<'_> {
         Ok(on)
     }
 
+    /// Steps (an integer, or "N steps") or wall time ("N s", "N min", "N h").
+    fn checkpoint_every(&self, path: &str) -> Result<Option<crate::checkpoint::Every>> {
+        use crate::checkpoint::Every;
+        let want = "a number of steps >= 1 (an integer or \"N steps\") or a wall time \"N s\", \"N min\" or \"N h\" with N > 0";
+        let Some(v) = self.get(path) else {
+            return Ok(None);
+        };
+        let bad = || self.bad(path, v, want);
+        match v {
+            Value::Integer(i) if *i >= 1 => Ok(Some(Every::Steps(*i as u64))),
+            Value::String(s) => {
+                let t = s.trim();
+                let split = t.find(|c: char| c.is_ascii_alphabetic()).ok_or_else(bad)?;
+                let (num, unit) = (t[..split].trim(), t[split..].trim());
+                if unit == "steps" || unit == "step" {
+                    return match num.parse::<u64>() {
+                        Ok(n) if n >= 1 => Ok(Some(Every::Steps(n))),
+                        _ => Err(bad()),
+                    };
+                }
+                let scale = match unit {
+                    "s" | "sec" | "seconds" => 1.0,
+                    "min" | "minutes" => 60.0,
+                    "h" | "hours" => 3600.0,
+                    _ => return Err(bad()),
+                };
+                match num.parse::<f64>() {
+                    Ok(x) if x.is_finite() && x > 0.0 && x * scale <= 1e9 => {
+                        Ok(Some(Every::Seconds(x * scale)))
+                    }
+                    _ => Err(bad()),
+                }
+            }
+            _ => Err(bad()),
+        }
+    }
+
     fn bool(&self, path: &str, default: bool) -> Result<bool> {
         match self.get(path) {
             None => Ok(default),
@@ -906,12 +946,14 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         "flat" => Initial::Flat,
         _ => Initial::Equilibrium,
     };
+    let checkpoint_every = r.checkpoint_every("run.checkpoint_every")?;
     let run = Run {
         steps,
         equilibration,
         replicas,
         seed,
         initial,
+        checkpoint_every,
     };
 
     let spectrum = if r.has_table("observe.spectrum")? {
@@ -1184,6 +1226,53 @@ fn read_director(r: &Reader, model: ModelKind) -> Result<Option<DirectorSpec>> {
     }))
 }
 
+/// The `[run]` key that does not change results (left out of scene comparisons).
+const CHECKPOINT_KEY: &str = "checkpoint_every";
+
+/// The first key whose value differs between two resolved scenes, as "key = a
+/// there, b here"; `None` if they describe the same run. Comments (the file
+/// name, the --set lines, whose values are already applied) and
+/// `run.checkpoint_every` (which does not change results) are ignored.
+pub fn physics_difference(there: &str, here: &str) -> Option<String> {
+    fn keyed(text: &str) -> Vec<(String, String)> {
+        let mut table = String::new();
+        let mut out = Vec::new();
+        for line in text.lines().map(str::trim) {
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            if let Some(t) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+                table = t.to_string();
+                continue;
+            }
+            let (k, v) = line.split_once('=').unwrap_or((line, ""));
+            let k = k.trim();
+            if table == "run" && k == CHECKPOINT_KEY {
+                continue;
+            }
+            out.push((format!("{table}.{k}"), v.trim().to_string()));
+        }
+        out
+    }
+    let (a, b) = (keyed(there), keyed(here));
+    for i in 0..a.len().max(b.len()) {
+        match (a.get(i), b.get(i)) {
+            (Some((ka, va)), Some((kb, vb))) if ka == kb && va == vb => continue,
+            (Some((ka, va)), Some((kb, vb))) if ka == kb => {
+                return Some(format!("{ka} = {va} there, {vb} here"));
+            }
+            (Some((ka, va)), _) if !b.iter().any(|(k, _)| k == ka) => {
+                return Some(format!("{ka} = {va} there, not set here"));
+            }
+            (_, Some((kb, vb))) if !a.iter().any(|(k, _)| k == kb) => {
+                return Some(format!("{kb} = {vb} here, not set there"));
+            }
+            _ => return Some("the keys differ".into()),
+        }
+    }
+    None
+}
+
 /// The scene with every default filled in, as TOML.
 pub fn resolved_toml(s: &Scene) -> String {
     let mut out = String::new();
@@ -1248,6 +1337,13 @@ pub fn resolved_toml(s: &Scene) -> String {
         "\n[run]\nsteps = {}\nequilibration = {}\nreplicas = {}\nseed = {}\ninitial = \"{init}\"\n",
         r.steps, r.equilibration, r.replicas, r.seed
     );
+    match r.checkpoint_every {
+        Some(crate::checkpoint::Every::Steps(n)) => out += &format!("{CHECKPOINT_KEY} = {n}\n"),
+        Some(crate::checkpoint::Every::Seconds(x)) => {
+            out += &format!("{CHECKPOINT_KEY} = \"{x} s\"\n")
+        }
+        None => {}
+    }
     if let Some(sp) = &s.observe.spectrum {
         out += &format!(
             "\n[observe.spectrum]\nevery = {}\nbins = {}\n",
@@ -1372,5 +1468,47 @@ every = 10
         assert_eq!(s.dynamics.integrator, IntegratorKind::Heun);
         assert_eq!(s.membrane.kappa, 12.5);
         assert!(s.resolved.contains("# --set membrane.kappa=12.5"));
+    }
+
+    #[test]
+    fn checkpoint_cadence_in_steps_or_wall_time() {
+        use crate::checkpoint::Every;
+        let every = |v: &str| {
+            let t = OK.replace(
+                "steps = 100",
+                &format!("steps = 100\ncheckpoint_every = {v}"),
+            );
+            let s = parse(&t, "t.toml", "t", &[]).unwrap();
+            // The resolved text keeps it and parses back to it.
+            let again = parse(&s.resolved, "t.toml", "t", &[]).unwrap();
+            assert_eq!(again.run, s.run);
+            s.run.checkpoint_every.unwrap()
+        };
+        assert_eq!(every("500"), Every::Steps(500));
+        assert_eq!(every("\"500 steps\""), Every::Steps(500));
+        assert_eq!(every("\"30 s\""), Every::Seconds(30.0));
+        assert_eq!(every("\"2.5min\""), Every::Seconds(150.0));
+        assert_eq!(every("\"2 h\""), Every::Seconds(7200.0));
+    }
+
+    #[test]
+    fn physics_difference_ignores_comments_and_cadence() {
+        let a = parse(OK, "a.toml", "t", &[]).unwrap().resolved;
+        let b = parse(
+            OK,
+            "other/path.toml",
+            "t",
+            &["run.checkpoint_every=9".into()],
+        )
+        .unwrap()
+        .resolved;
+        assert_eq!(physics_difference(&a, &b), None);
+        let c = parse(OK, "a.toml", "t", &["run.seed=3".into()])
+            .unwrap()
+            .resolved;
+        assert_eq!(
+            physics_difference(&a, &c).unwrap(),
+            "run.seed = 1 there, 3 here"
+        );
     }
 }

@@ -494,13 +494,8 @@ impl Base {
         for &kind in integrators {
             for &dt in dts {
                 let mut spec = self.row_spec(kind, dt)?;
-                let ctx = |e: Error| {
-                    let msg = format!("--dt {dt:e} with {}: {e}", kind.name());
-                    match e {
-                        Error::Input(_) => Error::input(msg),
-                        Error::Runtime(_) => Error::runtime(msg),
-                    }
-                };
+                let ctx =
+                    |e: Error| e.map_message(|m| format!("--dt {dt:e} with {}: {m}", kind.name()));
                 let scene = scene::load(&self.path, &spec.overrides).map_err(ctx)?;
                 let limit = self.dt_limit(kind);
                 match Plan::new(scene) {

@@ -57,6 +57,32 @@ const CASES: &[(&str, &str, &str)] = &[
         "duplicate key",
         "duplicate_key.toml:5:",
     ),
+    // checkpoint cadence
+    (
+        "checkpoint_every_zero.toml",
+        "run.checkpoint_every = 0: must be a number of steps >= 1",
+        "checkpoint_every_zero.toml:19:",
+    ),
+    (
+        "checkpoint_every_negative.toml",
+        "run.checkpoint_every = -5: must be a number of steps >= 1",
+        "checkpoint_every_negative.toml:19:",
+    ),
+    (
+        "checkpoint_every_unit.toml",
+        "run.checkpoint_every = \"10 parsecs\": must be a number of steps >= 1",
+        "checkpoint_every_unit.toml:19:",
+    ),
+    (
+        "checkpoint_every_float.toml",
+        "run.checkpoint_every = 2.5: must be a number of steps >= 1",
+        "checkpoint_every_float.toml:19:",
+    ),
+    (
+        "checkpoint_every_nan_time.toml",
+        "run.checkpoint_every = \"nan s\": must be a number of steps >= 1",
+        "checkpoint_every_nan_time.toml:19:",
+    ),
     // unknown keys and tables
     (
         "unknown_top_key.toml",

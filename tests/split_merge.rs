@@ -178,7 +178,11 @@ fn inconsistent_parts_are_refused_naming_part_and_reason() {
     );
     refused(
         &flicker(&["merge", &path("a.h5"), &path("other.h5"), "--out", &out]),
-        &["other.h5", "scene differs"],
+        &[
+            "other.h5",
+            "scene differs",
+            "run.seed = 77 in the first, 5 in this one",
+        ],
     );
     std::fs::write(d.join("empty.h5"), b"").unwrap();
     refused(

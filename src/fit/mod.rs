@@ -359,10 +359,8 @@ pub fn run(a: &FitArgs) -> Result<()> {
             k + 1
         )));
     }
-    let mut fit = fit(a.model, inp.kt, &height, director.as_ref()).map_err(|e| match e {
-        Error::Input(m) => Error::input(format!("{file}: {m}")),
-        Error::Runtime(m) => Error::runtime(format!("{file}: {m}")),
-    })?;
+    let mut fit = fit(a.model, inp.kt, &height, director.as_ref())
+        .map_err(|e| e.map_message(|m| format!("{file}: {m}")))?;
     warnings.append(&mut fit.warnings);
     fit.warnings = warnings;
     let src = output::Source {

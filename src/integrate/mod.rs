@@ -29,6 +29,17 @@ impl Fields {
         }
     }
 
+    pub fn save(&self, w: &mut crate::checkpoint::codec::Enc) {
+        w.usize(self.c.len());
+        self.c.iter().for_each(|f| w.c64s(f));
+    }
+
+    /// Restore into fields of the plan's shape.
+    pub fn load(&mut self, r: &mut crate::checkpoint::codec::Dec) -> crate::error::Result<()> {
+        r.expect_u64(self.c.len() as u64, "number of fields")?;
+        self.c.iter_mut().try_for_each(|f| r.c64s_into(f, "field"))
+    }
+
     pub fn all_finite(&self) -> bool {
         self.c
             .iter()
@@ -223,7 +234,11 @@ fn affine_1x1(x: &mut [Complex64], d: &[f64], b: &[f64], zn: &[f64]) {
     for (((z, &dd), &bb), zn) in x.iter_mut().zip(d).zip(b).zip(zn) {
         // A subnormal decay factor (a ring of fast modes at some n) costs a
         // microcode assist per product: flush it to zero.
-        let dd = if dd.abs() >= f64::MIN_POSITIVE { dd } else { 0.0 };
+        let dd = if dd.abs() >= f64::MIN_POSITIVE {
+            dd
+        } else {
+            0.0
+        };
         z.re = z.re * dd + bb * zn[0];
         z.im = z.im * dd + bb * zn[1];
     }
@@ -251,11 +266,16 @@ pub fn apply_affine(
         // the generator for the instruction set in use.
         const CHUNK: usize = 128;
         let mut k = 0;
-        noise.stream(2 * fc.len(), 2 * CHUNK, #[inline(always)] |zn| {
-            let len = zn.len() / 2;
-            affine_1x1(&mut fc[k..k + len], &dc[k..k + len], &bc[k..k + len], zn);
-            k += len;
-        });
+        noise.stream(
+            2 * fc.len(),
+            2 * CHUNK,
+            #[inline(always)]
+            |zn| {
+                let len = zn.len() / 2;
+                affine_1x1(&mut fc[k..k + len], &dc[k..k + len], &bc[k..k + len], zn);
+                k += len;
+            },
+        );
         for ((z, &dd), &bb) in fr.iter_mut().zip(dr).zip(br) {
             z.re = z.re * dd + bb * noise.normal();
             z.im = 0.0;

@@ -218,7 +218,11 @@ struct AlignedBuf {
 
 impl AlignedBuf {
     fn new(len: usize) -> Self {
-        let mut b = AlignedBuf { v: Vec::new(), off: 0, len: 0 };
+        let mut b = AlignedBuf {
+            v: Vec::new(),
+            off: 0,
+            len: 0,
+        };
         b.grow_to(len);
         b
     }
@@ -301,6 +305,38 @@ impl Noise {
         self.buf[..left.len()].copy_from_slice(left);
         self.pos = 0;
         self.end = left.len();
+    }
+
+    /// Checkpoint state: the lanes, the side stream and the normals drawn but not
+    /// yet used (the instruction set is not state: every one gives the same bits).
+    pub fn save(&self, w: &mut crate::checkpoint::codec::Enc) {
+        for l in 0..LANES {
+            w.u64s(&self.core.lanes.lane_state(l));
+        }
+        w.u64s(&self.core.side.state());
+        w.f64s(&self.buf[self.pos..self.end]);
+    }
+
+    /// Continue the stream a [`Noise::save`] left.
+    pub fn load(&mut self, r: &mut crate::checkpoint::codec::Dec) -> crate::error::Result<()> {
+        let word4 = |r: &mut crate::checkpoint::codec::Dec| -> crate::error::Result<[u64; 4]> {
+            let mut s = [0u64; 4];
+            r.u64s_into(&mut s, "generator state")?;
+            Ok(s)
+        };
+        let mut lanes = [[0u64; 4]; LANES];
+        for l in lanes.iter_mut() {
+            *l = word4(r)?;
+        }
+        let side = word4(r)?;
+        let left = r.f64s()?;
+        self.core.lanes = Lanes::from_states(lanes);
+        self.core.side = Xoshiro::from_state(side);
+        self.buf.grow_to(left.len().max(BLOCK));
+        self.buf[..left.len()].copy_from_slice(&left);
+        self.pos = 0;
+        self.end = left.len();
+        Ok(())
     }
 
     /// Refill the empty buffer with one block.

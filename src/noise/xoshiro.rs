@@ -74,6 +74,10 @@ impl Xoshiro {
         Xoshiro { s: nonzero(s) }
     }
 
+    pub fn state(&self) -> [u64; 4] {
+        self.s
+    }
+
     #[inline]
     pub fn next_u64(&mut self) -> u64 {
         step(&mut self.s)
@@ -120,7 +124,7 @@ impl Lanes {
         Lanes { s, width: LANES }
     }
 
-    /// The state of lane `l` (for tests).
+    /// The state of lane `l` (for tests and checkpoints).
     pub fn lane_state(&self, l: usize) -> [u64; 4] {
         [self.s[0][l], self.s[1][l], self.s[2][l], self.s[3][l]]
     }

@@ -147,7 +147,11 @@ pub fn transform_branchy(t: &Tables, words: &[u64], out: &mut [f64], side: &mut 
 #[inline(always)]
 pub fn transform_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &mut [u64]) -> bool {
     let mut any = 0u64;
-    for ((o, w), m) in out.chunks_mut(64).zip(words.chunks(64)).zip(missed.iter_mut()) {
+    for ((o, w), m) in out
+        .chunks_mut(64)
+        .zip(words.chunks(64))
+        .zip(missed.iter_mut())
+    {
         let mut bits = 0u64;
         for (l, (o, &w)) in o.iter_mut().zip(w).enumerate() {
             *o = candidate(t, w);

@@ -9,6 +9,9 @@
 //! as fitted rates. Merging appends blocks in replica order, so the result does
 //! not depend on threads.
 
+use crate::checkpoint::codec::{Dec, Enc};
+use crate::error::{Error, Result};
+
 /// Most blocks kept after merging by default; beyond this, neighbouring blocks are combined.
 pub const MAX_BLOCKS: usize = 2048;
 
@@ -418,6 +421,80 @@ impl Pool {
             out.parts[p] = BlockedSeries::from_raw(t.dim, t.block_len, usize::MAX, sums, counts);
         }
         out
+    }
+}
+
+/// Checkpoint state. A series is restored into one the plan built (same
+/// dimension and block length), so a stored series of another plan is refused.
+impl BlockedSeries {
+    pub fn save(&self, w: &mut Enc) {
+        w.usize(self.dim);
+        w.u64(self.block_len);
+        w.usize(self.max_blocks);
+        w.f64s(&self.cur);
+        w.u64(self.cur_n);
+        w.f64s(&self.sums);
+        w.u64s(&self.counts);
+    }
+
+    pub fn load(&mut self, r: &mut Dec) -> Result<()> {
+        r.expect_u64(self.dim as u64, "series dimension")?;
+        r.expect_u64(self.block_len, "block length")?;
+        self.max_blocks = r.usize()?;
+        r.f64s_into(&mut self.cur, "open block")?;
+        self.cur_n = r.u64()?;
+        self.sums = r.f64s()?;
+        self.counts = r.u64s()?;
+        if self.sums.len() != self.dim * self.counts.len() {
+            return Err(Error::input(
+                "its state does not fit this scene's plan (block sums and counts disagree)",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl SeriesSet {
+    pub fn save(&self, w: &mut Enc) {
+        w.usize(self.parts.len());
+        self.parts.iter().for_each(|p| p.save(w));
+    }
+
+    pub fn load(&mut self, r: &mut Dec) -> Result<()> {
+        r.expect_u64(self.parts.len() as u64, "number of bins")?;
+        self.parts.iter_mut().try_for_each(|p| p.load(r))
+    }
+}
+
+impl Pool {
+    pub fn save(&self, w: &mut Enc) {
+        w.u64(self.n_total);
+        w.usize(self.parts.len());
+        for items in &self.parts {
+            w.usize(items.len());
+            for it in items {
+                w.u64(it.start);
+                w.u64(it.end);
+                it.series.save(w);
+            }
+        }
+    }
+
+    /// Restore into an empty pool of the plan (`Pool::new`).
+    pub fn load(&mut self, r: &mut Dec) -> Result<()> {
+        r.expect_u64(self.n_total, "ensemble size")?;
+        r.expect_u64(self.parts.len() as u64, "number of bins")?;
+        for (p, items) in self.parts.iter_mut().enumerate() {
+            let n = r.usize()?;
+            items.clear();
+            for _ in 0..n {
+                let (start, end) = (r.u64()?, r.u64()?);
+                let mut series = self.template.parts[p].clone();
+                series.load(r)?;
+                items.push(PoolItem { start, end, series });
+            }
+        }
+        Ok(())
     }
 }
 

@@ -7,6 +7,8 @@ use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, bin_factors, block_len_for,
     fit_rate, rows_to_show, z_stats,
 };
+use crate::checkpoint::codec::{Dec, Enc};
+use crate::error::Result;
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::Fields;
 use crate::model::Channel;
@@ -317,6 +319,18 @@ impl Accumulator for CorrelationAcc<'_> {
         let mut s = self.series;
         s.finish();
         s
+    }
+    fn save(&self, w: &mut Enc) {
+        self.series.save(w);
+        w.usize(self.seen);
+        self.ring.iter().for_each(|s| w.c64s(s));
+    }
+    fn load(&mut self, r: &mut Dec) -> Result<()> {
+        self.series.load(r)?;
+        self.seen = r.usize()?;
+        self.ring
+            .iter_mut()
+            .try_for_each(|s| r.c64s_into(s, "correlation history"))
     }
 }
 

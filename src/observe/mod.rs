@@ -10,6 +10,8 @@ pub mod response;
 pub mod scattering;
 pub mod spectrum;
 
+use crate::checkpoint::codec::{Dec, Enc};
+use crate::error::Result;
 use crate::integrate::Fields;
 pub use blocks::{BlockedSeries, Pool, PoolItem, SeriesSet};
 
@@ -70,6 +72,10 @@ pub trait Accumulator: Send {
     }
     fn observe(&mut self, x: &Fields);
     fn finish(self: Box<Self>) -> SeriesSet;
+    /// Write the state a checkpoint keeps (not scratch space).
+    fn save(&self, w: &mut Enc);
+    /// Restore a [`Accumulator::save`]d state into a freshly started accumulator.
+    fn load(&mut self, r: &mut Dec) -> Result<()>;
 }
 
 pub trait ObserverSpec: Send + Sync {

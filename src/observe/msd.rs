@@ -6,6 +6,8 @@
 use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
 };
+use crate::checkpoint::codec::{Dec, Enc};
+use crate::error::Result;
 use crate::grid::ModeSet;
 use crate::integrate::Fields;
 use num_complex::Complex64;
@@ -56,6 +58,13 @@ impl Window {
     /// The lag of this observation (0 opens a window).
     pub fn lag(&self) -> usize {
         self.pos.unwrap_or(0)
+    }
+    pub fn save(&self, w: &mut Enc) {
+        w.opt_usize(self.pos);
+    }
+    pub fn load(&mut self, r: &mut Dec) -> Result<()> {
+        self.pos = r.opt_usize()?;
+        Ok(())
     }
     /// Move on after an observation; true when it completed the window.
     pub fn advance(&mut self, max_lag: usize) -> bool {
@@ -154,6 +163,18 @@ impl Accumulator for MsdAcc<'_> {
         let mut s = self.series;
         s.finish();
         s
+    }
+    fn save(&self, w: &mut Enc) {
+        self.series.save(w);
+        self.window.save(w);
+        w.c64s(&self.origin);
+        w.f64s(&self.buf);
+    }
+    fn load(&mut self, r: &mut Dec) -> Result<()> {
+        self.series.load(r)?;
+        self.window.load(r)?;
+        r.c64s_into(&mut self.origin, "MSD time origin")?;
+        r.f64s_into(&mut self.buf, "MSD window")
     }
 }
 

@@ -13,6 +13,8 @@
 use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
 };
+use crate::checkpoint::codec::{Dec, Enc};
+use crate::error::Result;
 use crate::grid::Binning;
 use crate::integrate::{Fields, Gap, Integrator};
 use crate::noise::Noise;
@@ -234,6 +236,28 @@ impl Accumulator for ResponseAcc<'_> {
         SeriesSet {
             parts: r.parts.into_iter().chain(c.parts).collect(),
         }
+    }
+    /// The twin's noise is re-synchronised from the trajectory's before every
+    /// use, and `buf` is rewritten by every observation: neither is state.
+    fn save(&self, w: &mut Enc) {
+        self.r.save(w);
+        self.c.save(w);
+        self.twin.save(w);
+        w.opt_usize(self.pos);
+        w.f64s(&self.window);
+        w.usize(self.seen);
+        self.ring.iter().for_each(|s| w.c64s(s));
+    }
+    fn load(&mut self, r: &mut Dec) -> Result<()> {
+        self.r.load(r)?;
+        self.c.load(r)?;
+        self.twin.load(r)?;
+        self.pos = r.opt_usize()?;
+        r.f64s_into(&mut self.window, "response window")?;
+        self.seen = r.usize()?;
+        self.ring
+            .iter_mut()
+            .try_for_each(|s| r.c64s_into(s, "response history"))
     }
 }
 

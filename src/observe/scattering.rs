@@ -8,6 +8,8 @@ use super::msd::{Window, displacement};
 use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
 };
+use crate::checkpoint::codec::{Dec, Enc};
+use crate::error::Result;
 use crate::grid::ModeSet;
 use crate::integrate::Fields;
 use crate::realspace::{Plans, ToReal};
@@ -200,6 +202,23 @@ impl Accumulator for ScatteringAcc<'_> {
         let mut s = self.series;
         s.finish();
         s
+    }
+    /// `now` and `h` are rewritten by every observation: not state.
+    fn save(&self, w: &mut Enc) {
+        self.series.save(w);
+        self.window.save(w);
+        self.origin.iter().for_each(|o| w.c64s(o));
+        w.c64s(&self.origin_modes);
+        w.f64s(&self.buf);
+    }
+    fn load(&mut self, r: &mut Dec) -> Result<()> {
+        self.series.load(r)?;
+        self.window.load(r)?;
+        for o in self.origin.iter_mut() {
+            r.c64s_into(o, "scattering time origin")?;
+        }
+        r.c64s_into(&mut self.origin_modes, "scattering time origin")?;
+        r.f64s_into(&mut self.buf, "scattering window")
     }
 }
 

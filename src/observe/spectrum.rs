@@ -5,6 +5,8 @@ use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, bin_factors, block_len_for,
     rows_to_show, z_stats,
 };
+use crate::checkpoint::codec::{Dec, Enc};
+use crate::error::Result;
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::Fields;
 use crate::model::Channel;
@@ -106,6 +108,12 @@ impl Accumulator for SpectrumAcc<'_> {
         let mut s = self.series;
         s.finish();
         s
+    }
+    fn save(&self, w: &mut Enc) {
+        self.series.save(w);
+    }
+    fn load(&mut self, r: &mut Dec) -> Result<()> {
+        self.series.load(r)
     }
 }
 

@@ -1,0 +1,451 @@
+//! Checkpoints: a run stopped by SIGINT or SIGTERM, or killed by SIGKILL, goes on
+//! from its checkpoint and ends with the file an uninterrupted run writes, bit for
+//! bit in every dataset and attribute but the timestamps; checkpoints of another
+//! scene, slice or version, and damaged or foreign files, are refused.
+
+use flicker::checkpoint::{self, Every, signal::Stop};
+use flicker::ensemble::{self, Control};
+use flicker::io::h5::Reader;
+use flicker::observe::{Data, Section};
+use flicker::plan::Plan;
+use indicatif::ProgressBar;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_flicker");
+
+/// Every observer, so every accumulator's state goes through a checkpoint:
+/// spectrum, correlation, MSD and scattering windows, the response twin.
+const SCENE: &str = r#"[membrane]
+kappa = 1.0
+tension = 0.2
+
+[box]
+n = 16
+length = 16.0
+
+[dynamics]
+kinetics = "zimm"
+viscosity = 1.0
+dt = 0.05
+
+[run]
+steps = 40000
+replicas = 6
+seed = 5
+
+[observe.spectrum]
+every = 1
+
+[observe.correlation]
+every = 2
+max_lag = 10
+
+[observe.msd]
+every = 5
+max_lag = 8
+
+[observe.scattering]
+k = [1.0]
+every = 7
+max_lag = 6
+
+[observe.response]
+every = 3
+max_lag = 8
+q_max = 1.0
+"#;
+
+fn dir(tag: &str) -> PathBuf {
+    let d =
+        Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("ckpt-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    std::fs::write(d.join("scene.toml"), SCENE).unwrap();
+    d
+}
+
+fn flicker(d: &Path, args: &[&str]) -> Output {
+    Command::new(BIN)
+        .current_dir(d)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn spawn(d: &Path, args: &[&str]) -> Child {
+    Command::new(BIN)
+        .current_dir(d)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn ok(o: Output) {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn fingerprint(p: &Path) -> Vec<(String, String)> {
+    Reader::open(p)
+        .unwrap()
+        .fingerprint(&["created", "wall_seconds"])
+        .unwrap()
+}
+
+/// The file of the same command run without interruption.
+fn reference(d: &Path, args: &[&str]) -> Vec<(String, String)> {
+    let mut a = args.to_vec();
+    a.extend(["--quiet", "--out", "whole.h5"]);
+    ok(flicker(d, &a));
+    fingerprint(&d.join("whole.h5"))
+}
+
+/// Equal fingerprints, naming what differs if not.
+fn assert_same(got: &[(String, String)], want: &[(String, String)]) {
+    let differ: Vec<&str> = got
+        .iter()
+        .zip(want)
+        .filter(|(a, b)| a != b)
+        .map(|(a, _)| a.0.as_str())
+        .collect();
+    assert!(
+        differ.is_empty() && got.len() == want.len(),
+        "differ: {differ:?} ({} vs {} items)",
+        got.len(),
+        want.len()
+    );
+}
+
+/// Wait until `path` exists (the child wrote its first checkpoint).
+fn wait_for(path: &Path, child: &mut Child) {
+    let t = Instant::now();
+    while !path.exists() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before writing a checkpoint"
+        );
+        assert!(t.elapsed() < Duration::from_secs(120), "no checkpoint");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn signal(child: &Child, sig: &str) {
+    let s = Command::new("kill")
+        .args([&format!("-{sig}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(s.success());
+}
+
+/// No temporary file or result is left beside the checkpoint.
+fn only_checkpoint_left(d: &Path) {
+    let mut names: Vec<String> = std::fs::read_dir(d)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "scene.toml" && !n.starts_with("whole."))
+        .collect();
+    names.sort();
+    assert_eq!(names, ["part.h5.checkpoint"], "left in {}", d.display());
+}
+
+#[test]
+fn sigint_then_sigterm_then_resume_is_bit_identical() {
+    let d = dir("term");
+    let common = ["run", "scene.toml", "--set", "run.checkpoint_every=3000"];
+    let want = reference(&d, &common);
+    let ckpt = d.join("part.h5.checkpoint");
+    let mut args = common.to_vec();
+    args.extend(["--out", "part.h5"]);
+    // First session: SIGINT once the first checkpoint is there.
+    let mut child = spawn(&d, &args);
+    wait_for(&ckpt, &mut child);
+    signal(&child, "INT");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{err}");
+    assert!(err.contains("stopped by SIGINT"), "{err}");
+    assert!(
+        err.contains("go on with: flicker run scene.toml --resume ")
+            && err.contains("part.h5.checkpoint"),
+        "{err}"
+    );
+    only_checkpoint_left(&d);
+    // Second session from the checkpoint, stopped by SIGTERM soon after it starts.
+    let mut resumed = args.clone();
+    resumed.extend(["--resume", "part.h5.checkpoint"]);
+    let before = std::fs::metadata(&ckpt).unwrap().modified().unwrap();
+    let mut child = spawn(&d, &resumed);
+    let t = Instant::now();
+    while std::fs::metadata(&ckpt).unwrap().modified().unwrap() == before {
+        assert!(child.try_wait().unwrap().is_none(), "ended too soon");
+        assert!(t.elapsed() < Duration::from_secs(120));
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    signal(&child, "TERM");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(143), "{err}");
+    assert!(err.contains("stopped by SIGTERM"), "{err}");
+    only_checkpoint_left(&d);
+    // Third session to the end: the file of the uninterrupted run, and the
+    // checkpoint is gone.
+    resumed.push("--quiet");
+    ok(flicker(&d, &resumed));
+    assert_same(&fingerprint(&d.join("part.h5")), &want);
+    assert!(!ckpt.exists());
+}
+
+#[test]
+fn sigkill_never_leaves_a_result_and_the_last_checkpoint_resumes_bit_identical() {
+    let d = dir("kill");
+    let common = ["run", "scene.toml", "--set", "run.checkpoint_every=1000"];
+    let want = reference(&d, &common);
+    let ckpt = d.join("part.h5.checkpoint");
+    let mut args = common.to_vec();
+    args.extend(["--out", "part.h5"]);
+    let mut child = spawn(&d, &args);
+    wait_for(&ckpt, &mut child);
+    // Kill at an arbitrary moment, quite possibly while a checkpoint is written.
+    std::thread::sleep(Duration::from_millis(150));
+    child.kill().unwrap();
+    let status = child.wait().unwrap();
+    assert!(!status.success());
+    assert!(
+        !d.join("part.h5").exists(),
+        "a killed run left a result file"
+    );
+    // The checkpoint is whole (the old one or the new one, never half of one).
+    checkpoint::read(&ckpt).unwrap();
+    let mut resumed = args.clone();
+    resumed.extend(["--resume", "part.h5.checkpoint", "--quiet"]);
+    ok(flicker(&d, &resumed));
+    assert_same(&fingerprint(&d.join("part.h5")), &want);
+}
+
+fn plan(extra: &[&str]) -> Plan {
+    let mut set = vec!["run.steps=3000"];
+    set.extend_from_slice(extra);
+    let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    let scene = flicker::scene::parse(SCENE, "scene.toml", "scene", &set).unwrap();
+    Plan::new(scene).unwrap()
+}
+
+fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
+    let mut out = Vec::new();
+    for s in secs {
+        for (name, d) in &s.datasets {
+            let v = match d {
+                Data::F64(v) | Data::F64x2(v, _, _) => v.iter().map(|x| x.to_bits()).collect(),
+                Data::U64(v) => v.clone(),
+            };
+            out.push((format!("{}/{name}", s.group), v));
+        }
+    }
+    out
+}
+
+fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+/// Stopped after the first observation of every wave, again and again, each
+/// session with another thread count: the same bits as one run.
+#[test]
+fn many_stops_and_any_thread_counts_give_the_same_bits() {
+    let p = plan(&[]);
+    let pb = ProgressBar::hidden();
+    let want = bits(
+        &in_pool(2, || ensemble::run(&p, 0..6, &pb))
+            .unwrap()
+            .sections,
+    );
+    let d = dir("inproc");
+    let ckpt = d.join("c.checkpoint");
+    let mut loaded = None;
+    let mut sessions = 0;
+    let got = loop {
+        sessions += 1;
+        let stop = Stop::never();
+        // Stop most sessions at once: each goes one observation further.
+        if sessions < 6 {
+            stop.trigger(15);
+        }
+        let control = Control {
+            every: Some(Every::Steps(700)),
+            checkpoint: Some(ckpt.clone()),
+            stop,
+            resume: loaded.as_ref(),
+        };
+        let threads = 1 + sessions % 2;
+        match in_pool(threads, || ensemble::run_with(&p, 0..6, &pb, &control)).unwrap() {
+            Some(out) => break out,
+            None => {
+                let l = checkpoint::read(&ckpt).unwrap();
+                l.check_matches(&p.scene.resolved, &(0..6)).unwrap();
+                loaded = Some(l);
+            }
+        }
+    };
+    assert_eq!(sessions, 6);
+    assert_eq!(bits(&got.sections), want);
+    // The periodic checkpoints of the last session resume to the same bits too:
+    // the file left is the last one, taken before the run ended.
+    let l = checkpoint::read(&ckpt).unwrap();
+    let control = Control {
+        resume: Some(&l),
+        ..Control::none()
+    };
+    let again = ensemble::run_with(&p, 0..6, &pb, &control)
+        .unwrap()
+        .unwrap();
+    assert_eq!(bits(&again.sections), want);
+}
+
+/// A slice of the ensemble checkpoints and resumes too.
+#[test]
+fn a_slice_resumes_to_the_same_bits() {
+    let p = plan(&[]);
+    let pb = ProgressBar::hidden();
+    let want = ensemble::run(&p, 1..4, &pb).unwrap();
+    let d = dir("slice");
+    let ckpt = d.join("s.checkpoint");
+    let stop = Stop::never();
+    stop.trigger(2);
+    let control = Control {
+        every: None,
+        checkpoint: Some(ckpt.clone()),
+        stop,
+        resume: None,
+    };
+    assert!(
+        ensemble::run_with(&p, 1..4, &pb, &control)
+            .unwrap()
+            .is_none()
+    );
+    let l = checkpoint::read(&ckpt).unwrap();
+    assert!(l.check_matches(&p.scene.resolved, &(0..6)).is_err());
+    l.check_matches(&p.scene.resolved, &(1..4)).unwrap();
+    let control = Control {
+        resume: Some(&l),
+        ..Control::none()
+    };
+    let got = ensemble::run_with(&p, 1..4, &pb, &control)
+        .unwrap()
+        .unwrap();
+    assert_eq!(bits(&got.sections), bits(&want.sections));
+    assert_eq!(got.pools, want.pools);
+}
+
+fn refused(o: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "{n:?} not in {err}");
+    }
+}
+
+#[test]
+fn wrong_checkpoints_are_refused_naming_the_reason() {
+    let d = dir("refuse");
+    let ckpt = d.join("c.checkpoint");
+    // A checkpoint of the scene, via the library (a stop at once).
+    let p = plan(&[]);
+    let stop = Stop::never();
+    stop.trigger(15);
+    let control = Control {
+        every: None,
+        checkpoint: Some(ckpt.clone()),
+        stop,
+        resume: None,
+    };
+    assert!(
+        ensemble::run_with(&p, 0..6, &ProgressBar::hidden(), &control)
+            .unwrap()
+            .is_none()
+    );
+    let run_to = |out: &str, extra: &[&str]| {
+        let mut a = vec!["run", "scene.toml", "--quiet", "--set", "run.steps=3000"];
+        a.extend(["--out", out]);
+        a.extend_from_slice(extra);
+        flicker(&d, &a)
+    };
+    let run = |extra: &[&str]| run_to("r.h5", extra);
+    let ck = ckpt.to_str().unwrap();
+    refused(
+        &run(&["--resume", ck, "--set", "run.seed=6"]),
+        &[
+            "c.checkpoint",
+            "another scene",
+            "run.seed = 5 there, 6 here",
+        ],
+    );
+    refused(
+        &run(&["--resume", ck, "--set", "membrane.kappa=2"]),
+        &["another scene", "membrane.kappa"],
+    );
+    refused(
+        &run(&["--resume", ck, "--replicas", "0..3"]),
+        &["replicas 0..6, not 0..3", "--replicas 0..6"],
+    );
+    // The checkpoint cadence does not change results: a resume may change it.
+    let bytes = std::fs::read(&ckpt).unwrap();
+    let damaged = d.join("damaged.checkpoint");
+    std::fs::write(&damaged, &bytes[..bytes.len() / 2]).unwrap();
+    refused(
+        &run(&["--resume", damaged.to_str().unwrap()]),
+        &["damaged.checkpoint", "truncated or damaged"],
+    );
+    std::fs::write(&damaged, b"").unwrap();
+    refused(
+        &run(&["--resume", damaged.to_str().unwrap()]),
+        &["empty file"],
+    );
+    // A result file is HDF5, not a checkpoint.
+    ok(run(&[]));
+    refused(
+        &run_to("r2.h5", &["--resume", "r.h5"]),
+        &["r.h5", "an HDF5 file, not a flicker checkpoint"],
+    );
+    // Another version: the version string inside is rewritten.
+    let text = bytes.clone();
+    let v = flicker::VERSION.as_bytes();
+    let at = text
+        .windows(v.len())
+        .position(|w| w == v)
+        .expect("version in the header");
+    let mut other = text.clone();
+    other[at] = if v[0] == b'9' { b'8' } else { b'9' };
+    // Re-seal the check sum so the version check itself is what refuses it.
+    let n = other.len();
+    let sum = flicker::checkpoint::codec::checksum(&other[..n - 8]);
+    other[n - 8..].copy_from_slice(&sum.to_le_bytes());
+    std::fs::write(&damaged, &other).unwrap();
+    refused(
+        &run_to("r3.h5", &["--resume", damaged.to_str().unwrap()]),
+        &[
+            "written by flicker",
+            "resume with the version that wrote it",
+        ],
+    );
+    // A fresh run does not silently replace a checkpoint left at its path.
+    std::fs::write(d.join("r4.h5.checkpoint"), &bytes).unwrap();
+    refused(
+        &run_to("r4.h5", &[]),
+        &["r4.h5.checkpoint", "--resume", "--force"],
+    );
+    ok(run_to("r4.h5", &["--resume", "r4.h5.checkpoint"]));
+    assert!(!d.join("r4.h5.checkpoint").exists());
+    assert_same(
+        &fingerprint(&d.join("r4.h5")),
+        &fingerprint(&d.join("r.h5")),
+    );
+}
