@@ -338,6 +338,12 @@ const CASES: &[(&str, &str, &str)] = &[
         "dynamics.dt",
         "the largest stable dt is 9.227521e-3",
     ),
+    // a `flicker dispersion` table in a simulation scene
+    (
+        "fluid_in_run_scene.toml",
+        "[fluid] is only used by `flicker dispersion`",
+        "fluid_in_run_scene.toml:29:",
+    ),
 ];
 
 /// In range, but refused for memory. See `memory_refusal` (ignored for now).
@@ -897,4 +903,176 @@ fn fuzz_parse_and_plan() {
         "fuzz: {planned} of 4000 mutated scenes planned in {:?}",
         start.elapsed()
     );
+}
+
+/// `flicker dispersion` scenes (tests/bad_scenes/dispersion/), each one defect away
+/// from configs/bilayer-water.toml with 50 points: (file, key named, one more
+/// substring: the line, the allowed range or the reason).
+const DISPERSION_CASES: &[(&str, &str, &str)] = &[
+    (
+        "density_zero.toml",
+        "fluid.density = 0.0",
+        "a finite number > 0",
+    ),
+    (
+        "density_missing.toml",
+        "missing key fluid.density",
+        "density",
+    ),
+    (
+        "density_string.toml",
+        "fluid.density",
+        "a finite number > 0",
+    ),
+    (
+        "viscosity_negative.toml",
+        "dynamics.viscosity",
+        "a finite number > 0",
+    ),
+    (
+        "viscosity_missing.toml",
+        "missing key dynamics.viscosity",
+        "viscosity",
+    ),
+    (
+        "q_min_zero.toml",
+        "dispersion.q_min = 0.0",
+        "a finite number > 0",
+    ),
+    (
+        "q_max_below_q_min.toml",
+        "dispersion.q_max = 1e-6",
+        "> dispersion.q_min",
+    ),
+    ("q_max_infinite.toml", "dispersion.q_max = inf", "finite"),
+    (
+        "points_one.toml",
+        "dispersion.points = 1",
+        "an integer in [2, 100000]",
+    ),
+    (
+        "points_float.toml",
+        "dispersion.points = 50.5",
+        "an integer in [2, 100000]",
+    ),
+    (
+        "points_huge.toml",
+        "dispersion.points = 100000000",
+        "an integer in [2, 100000]",
+    ),
+    (
+        "unknown_key.toml",
+        "fluid.densty",
+        "known in [fluid]: density",
+    ),
+    (
+        "box_table.toml",
+        "box is not used by `flicker dispersion`",
+        "box_table.toml:8:",
+    ),
+    (
+        "integrator.toml",
+        "dynamics.integrator is not used",
+        "integrator.toml:13:",
+    ),
+    (
+        "unstable_tension.toml",
+        "membrane.tension = -1.0",
+        "unstable",
+    ),
+    (
+        "no_dispersion_table.toml",
+        "missing key dispersion.q_min",
+        "wave number",
+    ),
+];
+
+fn dispersion_scene(file: &str) -> PathBuf {
+    scene_path("dispersion").join(file)
+}
+
+#[test]
+fn bad_dispersion_scenes_exit_2_with_one_line() {
+    let dir = temp_dir("dispersion");
+    let mut failures = Vec::new();
+    for &(file, key, extra) in DISPERSION_CASES {
+        let path = dispersion_scene(file);
+        let out_file = dir.join(file.replace(".toml", ".h5"));
+        let out = flicker(&[
+            "dispersion",
+            path.to_str().unwrap(),
+            "--out",
+            out_file.to_str().unwrap(),
+        ]);
+        let mut p = problems(&out, 2, &[file, key, extra]);
+        if out_file.exists() || out_file.with_extension("svg").exists() {
+            p.push("output file created".into());
+        }
+        failures.extend(p.into_iter().map(|m| format!("{file} (dispersion): {m}")));
+    }
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        failures.is_empty(),
+        "{} problems:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    assert!(left.is_empty(), "files left in the output folder");
+}
+
+#[test]
+fn dispersion_corpus_is_well_formed() {
+    let mut listed: Vec<&str> = DISPERSION_CASES.iter().map(|c| c.0).collect();
+    listed.sort_unstable();
+    let n = listed.len();
+    listed.dedup();
+    assert_eq!(n, listed.len(), "a file is listed twice");
+    let mut files: Vec<String> = std::fs::read_dir(scene_path("dispersion"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort_unstable();
+    assert_eq!(
+        files, listed,
+        "tests/bad_scenes/dispersion/ and DISPERSION_CASES differ"
+    );
+    for f in &files {
+        let text = std::fs::read_to_string(dispersion_scene(f)).unwrap();
+        assert!(
+            text.starts_with("# defect: "),
+            "{f}: first line must say the defect"
+        );
+    }
+    // The base (the first file with its one defect undone) is valid.
+    let base = std::fs::read_to_string(dispersion_scene("density_zero.toml"))
+        .unwrap()
+        .replace("density = 0.0", "density = 2.43e-10");
+    flicker::scene::parse_dispersion(&base, "base.toml", "base", &[]).expect("base must be valid");
+}
+
+/// A dispersion scene given to `run`/`check`, and a simulation scene given to
+/// `dispersion`: refused with the key that does not belong.
+#[test]
+fn dispersion_and_simulation_scenes_do_not_mix() {
+    let bilayer = config("bilayer-water.toml");
+    let out = flicker(&["check", bilayer.as_str()]);
+    assert_fails(
+        &out,
+        2,
+        &["bilayer-water.toml"],
+        "check on a dispersion scene",
+    );
+    let dir = temp_dir("mix");
+    let x = dir.join("x.h5");
+    let sim = config("dimensionless.toml");
+    let out = flicker(&["dispersion", sim.as_str(), "--out", x.to_str().unwrap()]);
+    assert_fails(
+        &out,
+        2,
+        &["dimensionless.toml", "not used by `flicker dispersion`"],
+        "dispersion on a simulation scene",
+    );
+    assert!(!x.exists());
+    let _ = std::fs::remove_dir_all(&dir);
 }

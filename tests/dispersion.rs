@@ -59,7 +59,11 @@ fn stokes_limit() {
                 let stokes = g * q / (4.0 * p.viscosity);
                 let err = (-w.im / stokes - 1.0).abs();
                 assert_eq!(w.re, 0.0, "{} q = {q}: not overdamped", m.name());
-                assert!(err < 3.0 * y + 1e-12, "{} q = {q}: err {err:e}, y {y:e}", m.name());
+                assert!(
+                    err < 3.0 * y + 1e-12,
+                    "{} q = {q}: err {err:e}, y {y:e}",
+                    m.name()
+                );
                 errs.push(err);
             }
             // 100x less density, about 100x closer (down to rounding).
@@ -103,8 +107,16 @@ fn inviscid_limit() {
                 let w = membrane(&p, m, q);
                 let w2 = g * q.powi(3) / (2.0 * p.density);
                 let err = ((w * w).norm() / w2 - 1.0).abs();
-                assert!(w.re > 0.0 && -w.im < 0.1 * w.re, "{} q = {q}: {w}", m.name());
-                assert!(err < 3.0 * mu.powf(-0.25), "{} q = {q}: err {err:e}", m.name());
+                assert!(
+                    w.re > 0.0 && -w.im < 0.1 * w.re,
+                    "{} q = {q}: {w}",
+                    m.name()
+                );
+                assert!(
+                    err < 3.0 * mu.powf(-0.25),
+                    "{} q = {q}: err {err:e}",
+                    m.name()
+                );
                 errs.push(err);
             }
             // eta 1e4 smaller: mu 1e8 larger, error about 100x smaller.
@@ -116,7 +128,10 @@ fn inviscid_limit() {
 /// Largest relative step |omega_{i+1} - omega_i|/|omega_i| of the membrane
 /// mode along a log grid.
 fn max_jump(p: &Params, m: Model, a: f64, b: f64, n: usize) -> f64 {
-    let w: Vec<C> = log_grid(a, b, n).iter().map(|&q| membrane(p, m, q)).collect();
+    let w: Vec<C> = log_grid(a, b, n)
+        .iter()
+        .map(|&q| membrane(p, m, q))
+        .collect();
     w.windows(2)
         .map(|v| (v[1] - v[0]).norm() / v[0].norm())
         .fold(0.0, f64::max)
@@ -169,7 +184,10 @@ fn models_coincide_at_low_q() {
     }
     // The slaved director differs from the elastic surface by kappa^2 q^4/(k2 + kappa q^2)
     // in gamma*, i.e. like (q/q0)^2 relative to the bending part.
-    let (a, b) = (rel(Model::Director, 0.01 * q0), rel(Model::Director, 0.001 * q0));
+    let (a, b) = (
+        rel(Model::Director, 0.01 * q0),
+        rel(Model::Director, 0.001 * q0),
+    );
     assert!(a < 1e-4 && b < a / 10.0, "{a:e} {b:e}");
 }
 
@@ -210,7 +228,11 @@ fn mu_critical_here() -> f64 {
 #[test]
 fn transition_from_closed_form_condition() {
     let mu_c = mu_critical_here();
-    assert!((mu_c / critical_mu() - 1.0).abs() < 1e-9, "{mu_c} vs {}", critical_mu());
+    assert!(
+        (mu_c / critical_mu() - 1.0).abs() < 1e-9,
+        "{mu_c} vs {}",
+        critical_mu()
+    );
     let p = bilayer();
     let grid = log_grid(1e-5, 10.0, 241);
     for m in [Model::ElasticSurface, Model::Director] {
@@ -260,7 +282,9 @@ fn frictional_transition_counts_real_roots() {
         };
         let n = 200_000;
         let v: Vec<f64> = (1..n).map(|i| f(gv * i as f64 / n as f64)).collect();
-        v.windows(2).filter(|w| w[0].signum() != w[1].signum()).count()
+        v.windows(2)
+            .filter(|w| w[0].signum() != w[1].signum())
+            .count()
     };
     // The oscillatory side of this transition is below q_c (tension regime).
     assert_eq!(count(qc * (1.0 - 1e-3)), 0);
@@ -279,14 +303,21 @@ fn roots_satisfy_the_relation() {
             for r in p.roots(m, q) {
                 assert!(r.s.re > 0.0);
                 let res = p.residual(m, q, r.omega);
-                assert!(res < 1e-8, "{} q = {q:e}: residual {res:e} at {}", m.name(), r.omega);
+                assert!(
+                    res < 1e-8,
+                    "{} q = {q:e}: residual {res:e} at {}",
+                    m.name(),
+                    r.omega
+                );
             }
         }
     }
 }
 
 fn config(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("configs")
+        .join(name)
 }
 
 /// The command end to end: default output name, datasets and shapes, refusal to
@@ -306,9 +337,16 @@ fn command_writes_file() {
             .unwrap()
     };
     let out = run(&[]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(stdout.contains("q_c = ") && stdout.contains("transverse viscosity"), "{stdout}");
+    assert!(
+        stdout.contains("q_c = ") && stdout.contains("transverse viscosity"),
+        "{stdout}"
+    );
     let file = dir.join("results/bilayer-water-dispersion.h5");
     assert!(file.exists() && file.with_extension("svg").exists());
     let read = |n: &str| flicker::io::h5::read_f64(&file, n).unwrap();

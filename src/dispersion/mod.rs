@@ -182,12 +182,13 @@ impl Params {
 
     /// Residual of the unsquared relation 2 rho m omega^2 - gamma* q^3 (m - q), with
     /// the principal m (Re m >= 0), relative to its terms: for checking roots.
+    /// m - q = -i omega rho/(eta (m + q)) avoids the cancellation at |omega| << omega_v.
     pub fn residual(&self, m: Model, q: f64, omega: C) -> f64 {
-        let mm =
-            (C::new(q * q, 0.0) - C::new(0.0, 1.0) * omega * self.density / self.viscosity).sqrt();
+        let k = C::new(0.0, -1.0) * omega * self.density / self.viscosity;
+        let mm = (C::new(q * q, 0.0) + k).sqrt();
         let g = self.effective_tension(m, q, omega);
         let lhs = 2.0 * self.density * mm * omega * omega;
-        let rhs = g * q.powi(3) * (mm - q);
+        let rhs = g * q.powi(3) * (k / (mm + q));
         (lhs - rhs).norm() / (lhs.norm() + rhs.norm()).max(f64::MIN_POSITIVE)
     }
 
@@ -195,10 +196,13 @@ impl Params {
     /// -conj(omega)) is listed once, with Re omega > 0; overdamped roots have f0 = 0.
     ///
     /// The squared polynomial's roots are candidates; each is polished by Newton
-    /// steps on the unsquared relation f(w) = s A(w) + B(w) = 0 with the decaying
-    /// branch s = sqrt(1 - i w), Re s >= 0 (A = 2 w^2 D - c N, B = c N), which is
-    /// well conditioned where the polynomial is not (|w| >> 1, the inviscid limit),
-    /// and kept if f vanishes there: the squaring's spurious roots satisfy -s A + B = 0.
+    /// steps on the unsquared relation divided by w,
+    /// g(w) = 2 s w D + i c N/(1 + s) = 0 (from s (2 w^2 D - c N) + c N = 0 with
+    /// s - 1 = -i w/(1 + s)), on the decaying branch s = sqrt(1 - i w), Re s >= 0.
+    /// It is well conditioned where the polynomial is not: |w| >> 1 (the inviscid
+    /// limit) and |w| << 1 (the Stokes limit, where s - 1 would cancel). A candidate
+    /// is kept if g vanishes there: the squaring's spurious roots solve the relation
+    /// with -s instead.
     pub fn roots(&self, m: Model, q: f64) -> Vec<Root> {
         let (p, n, d, c) = self.dispersion_poly(m, q);
         let wv = self.viscous_rate(q);
@@ -207,39 +211,39 @@ impl Params {
         };
         let one = C::new(1.0, 0.0);
         let i = C::new(0.0, 1.0);
-        let b = n.scale(C::new(c, 0.0));
-        let a = d.shift(2).scale(C::new(2.0, 0.0)).add(&b.scale(-one));
-        let (da, db) = (poly::derivative(&a), poly::derivative(&b));
-        // f/w (w = 0 solves f trivially) and a scale of its terms, for a relative test.
-        let f = |w: C| {
+        let (dn, dd) = (poly::derivative(&n), poly::derivative(&d));
+        // g, a scale of its terms (for a relative test), s, and g'.
+        let g = |w: C| {
             let s = (one - i * w).sqrt();
-            let (av, bv) = (a.eval(w), b.eval(w));
-            ((s * av + bv) / w, ((s * av).norm() + bv.norm()) / w.norm(), s)
+            let (nv, dv) = (n.eval(w), d.eval(w));
+            let t1 = 2.0 * s * w * dv;
+            let t2 = i * c * nv / (one + s);
+            let ds = -i / (2.0 * s);
+            let dg = 2.0 * (ds * w + s) * dv
+                + 2.0 * s * w * dd.eval(w)
+                + i * c * (dn.eval(w) / (one + s) - nv * ds / ((one + s) * (one + s)));
+            (t1 + t2, t1.norm() + t2.norm(), s, dg)
         };
         let mut out: Vec<Root> = Vec::new();
         for mut w in ws {
             if w == C::default() || d.eval(w) == C::default() {
                 continue;
             }
-            let (mut fv, _, _) = f(w);
+            let (mut gv, _, _, mut dg) = g(w);
             for _ in 0..30 {
-                let s = (one - i * w).sqrt();
-                let df = -i / (2.0 * s) * a.eval(w) + s * da.eval(w) + db.eval(w);
-                // d(f/w)/dw = f'/w - (f/w)/w
-                let cand = w - fv / (df / w - fv / w);
+                let cand = w - gv / dg;
                 if !cand.is_finite() {
                     break;
                 }
-                let (fc, _, _) = f(cand);
-                if fc.norm() < fv.norm() {
-                    w = cand;
-                    fv = fc;
+                let (gc, _, _, dc) = g(cand);
+                if gc.norm() < gv.norm() {
+                    (w, gv, dg) = (cand, gc, dc);
                 } else {
                     break;
                 }
             }
-            let (fv, scale, s) = f(w);
-            if !(fv.norm() <= 1e-9 * scale) || s.re <= 1e-6 * s.norm() {
+            let (gv, scale, s, _) = g(w);
+            if !(gv.norm() <= 1e-9 * scale) || s.re <= 1e-6 * s.norm() {
                 continue; // spurious (squaring) or on the cut: flow would not decay
             }
             let omega = w * wv;
