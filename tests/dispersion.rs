@@ -43,6 +43,8 @@ fn membrane(p: &Params, m: Model, q: f64) -> C {
 
 /// Stokes limit (rho -> 0): Gamma = gamma* q/(4 eta), overdamped; the relative
 /// error is O(y), y = rho gamma*/(4 eta^2 q), so it falls with rho.
+/// (It caught a polish on s A + B, where s - 1 cancels at |w| << 1: errors of
+/// 3e-6 at y = 9e-11.)
 #[test]
 fn stokes_limit() {
     for m in [Model::ElasticSurface, Model::Director] {
