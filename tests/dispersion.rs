@@ -239,11 +239,11 @@ fn transition_from_closed_form_condition() {
     let grid = log_grid(1e-5, 10.0, 241);
     for m in [Model::ElasticSurface, Model::Director] {
         let mu = |q: f64| p.density * gamma_static(&p, m, q) / (p.viscosity.powi(2) * q);
-        // mu(q) falls from the tension regime: first crossing of mu_c, by bisection.
-        let (mut lo, mut hi) = (1e-6, 1.0);
+        // mu(q) falls from the tension regime: first crossing of mu_c, by
+        // bisection in ln q.
+        let (mut lo, mut hi) = (1e-6_f64, 1.0_f64);
         for _ in 0..200 {
-            let mid = (0.5 * (lo + hi) as f64).max(lo);
-            let mid = (lo * hi).sqrt().max(mid.min(hi)).min(hi);
+            let mid = (lo * hi).sqrt();
             if mu(mid) > mu_c { lo = mid } else { hi = mid }
         }
         let expect = (lo * hi).sqrt();

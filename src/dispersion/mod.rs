@@ -243,7 +243,8 @@ impl Params {
                 }
             }
             let (gv, scale, s, _) = g(w);
-            if !(gv.norm() <= 1e-9 * scale) || s.re <= 1e-6 * s.norm() {
+            let off = gv.norm();
+            if off.is_nan() || off > 1e-9 * scale || s.re <= 1e-6 * s.norm() {
                 continue; // spurious (squaring) or on the cut: flow would not decay
             }
             let omega = w * wv;

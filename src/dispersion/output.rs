@@ -410,10 +410,8 @@ pub fn table(d: &Dispersion, path: &str) -> String {
         if let Some(&q) = c.transitions.first() {
             marks.push(("q_c".into(), q));
         }
-        if let Some(q0) = p.q0() {
-            if q0 <= d.q[n - 1] && q0 >= d.q[0] {
-                marks.push(("q0".into(), q0));
-            }
+        if let Some(q0) = p.q0().filter(|&q0| q0 <= d.q[n - 1] && q0 >= d.q[0]) {
+            marks.push(("q0".into(), q0));
         }
         marks.push(("q_max".into(), d.q[n - 1]));
         for (label, q) in marks {

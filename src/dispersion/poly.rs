@@ -143,7 +143,7 @@ pub fn polish(p: &Poly, dp: &Poly, mut z: C) -> C {
         }
         let cand = z - p.eval(z) / d;
         let v = p.eval(cand).norm();
-        if !(v < best) {
+        if v.is_nan() || v >= best {
             break;
         }
         z = cand;
