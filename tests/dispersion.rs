@@ -357,6 +357,14 @@ fn command_writes_file() {
     assert_eq!(read("dispersion/frequency").1, [3, 241]);
     assert_eq!(read("dispersion/damping").1, [3, 241]);
     assert_eq!(read("dispersion/roots/damping").1[..2], [3, 241]);
+    let models = flicker::io::h5::Reader::open(&file)
+        .unwrap()
+        .dataset_strings("dispersion/models")
+        .unwrap();
+    assert_eq!(
+        models.unwrap(),
+        ["elastic-surface", "director", "frictional-director"]
+    );
     let (tq, _) = read("dispersion/transition_q");
     assert_eq!(tq.len(), 3);
     assert!(tq.iter().all(|t| *t > q[0] && *t < q[240]), "{tq:?}");

@@ -200,6 +200,17 @@ impl Reader {
         Ok(Some((v, shape)))
     }
 
+    /// A variable-length string dataset; `None` if absent.
+    pub fn dataset_strings(&self, name: &str) -> Result<Option<Vec<String>>> {
+        let ds = match self.f.dataset(name) {
+            Ok(ds) => ds,
+            Err(rust_hdf5::error::Hdf5Error::NotFound(_)) => return Ok(None),
+            Err(e) => return Err(self.bad(name, e)),
+        };
+        let v = ds.read_vlen_strings().map_err(|e| self.bad(name, e))?;
+        Ok(Some(v))
+    }
+
     /// An integer dataset; `None` if absent.
     pub fn dataset_u64(&self, name: &str) -> Result<Option<Vec<u64>>> {
         let ds = match self.f.dataset(name) {
