@@ -238,8 +238,11 @@ fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
     for s in secs {
         for (name, d) in &s.datasets {
             let v = match d {
-                Data::F64(v) | Data::F64x2(v, _, _) => v.iter().map(|x| x.to_bits()).collect(),
+                Data::F64(v) | Data::F64x2(v, _, _) | Data::F64xN(v, _) => {
+                    v.iter().map(|x| x.to_bits()).collect()
+                }
                 Data::U64(v) => v.clone(),
+                Data::Strings(v) => v.iter().flat_map(|s| s.bytes().map(u64::from)).collect(),
             };
             out.push((format!("{}/{name}", s.group), v));
         }
