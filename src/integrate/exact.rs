@@ -2,7 +2,9 @@
 //! x <- e^{-M t} x + B z with B B^T = S - e^{-M t} S e^{-M^T t}, M = Lambda E,
 //! S = A kT E^{-1}. Coefficients are computed once per interval and reused.
 
-use super::{BlockOps, Fields, Gap, Integrator, PerMode, apply_affine, similar_symmetric};
+use super::{
+    BlockMap, BlockOps, Fields, Gap, Integrator, PerMode, apply_affine, similar_symmetric,
+};
 use crate::grid::ModeSet;
 use crate::linalg::{Mat, ou_propagators};
 use crate::noise::Noise;
@@ -11,7 +13,7 @@ use std::collections::BTreeMap;
 /// The affine maps (D, B) of every block for one interval.
 #[derive(Clone, Debug)]
 pub struct AffineMaps {
-    pub blocks: Vec<(Vec<usize>, PerMode, PerMode)>,
+    pub blocks: Vec<BlockMap>,
 }
 
 impl AffineMaps {
@@ -83,7 +85,7 @@ impl AffineMaps {
                 d.set(m, &dm);
                 b.set(m, &bm);
             }
-            (op.comps.clone(), d, b)
+            BlockMap::new(op.comps.clone(), d, b, ms.n_complex)
         });
         AffineMaps {
             blocks: blocks.collect(),
@@ -91,8 +93,8 @@ impl AffineMaps {
     }
 
     pub fn apply(&self, x: &mut Fields, n_complex: usize, noise: &mut Noise) {
-        for (comps, d, b) in &self.blocks {
-            apply_affine(x, comps, n_complex, d, b, noise);
+        for map in &self.blocks {
+            apply_affine(x, n_complex, map, noise);
         }
     }
 }

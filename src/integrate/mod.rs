@@ -206,54 +206,125 @@ pub trait Integrator: Send + Sync {
     fn jumps(&self) -> bool;
 }
 
-/// x <- d x + b (z_re + i z_im) for a run of complex modes of a 1x1 block.
-/// A run whose d are all zero (an equilibrium draw; modes fully decorrelated
-/// over the step) is written as x = b z without reading x: the same numbers for
-/// any finite x.
+/// Complex modes per slice of normals handed over by the noise stream (2 normals
+/// each): a few KiB of x, D and B, well inside L1.
+const CHUNK: usize = 128;
+
+/// z[2i] *= b[i], z[2i + 1] *= b[i]: the real and imaginary parts of mode i
+/// scaled by its B (an equilibrium draw, in place).
 #[inline(always)]
-fn affine_1x1(x: &mut [Complex64], d: &[f64], b: &[f64], zn: &[f64]) {
+fn scale_pairs(z: &mut [f64], b: &[f64]) {
+    for (z, &bb) in z.chunks_exact_mut(2).zip(b) {
+        z[0] *= bb;
+        z[1] *= bb;
+    }
+}
+
+/// x <- d x + b (z_re + i z_im) for a run of complex modes of a 1x1 block.
+/// A run whose d are all zero (`zero`: an equilibrium draw, or modes fully
+/// decorrelated over the step) is written as x = b z without reading x or d:
+/// the same numbers for any finite x. Subnormal d were flushed to zero when the
+/// map was built ([`BlockMap::new`]).
+#[inline(always)]
+fn affine_1x1(x: &mut [Complex64], d: &[f64], b: &[f64], zn: &[f64], zero: bool) {
     let zn = zn.chunks_exact(2);
-    if d.iter().fold(0u64, |a, &v| a | (v.to_bits() << 1)) == 0 {
-        // D = 0 (an independent draw): x = B z, without reading x.
+    if zero {
         for ((z, &bb), zn) in x.iter_mut().zip(b).zip(zn) {
             *z = Complex64::new(bb * zn[0], bb * zn[1]);
         }
         return;
     }
     for (((z, &dd), &bb), zn) in x.iter_mut().zip(d).zip(b).zip(zn) {
-        // A subnormal decay factor (a ring of fast modes at some n) costs a
-        // microcode assist per product: flush it to zero.
-        let dd = if dd.abs() >= f64::MIN_POSITIVE { dd } else { 0.0 };
         z.re = z.re * dd + bb * zn[0];
         z.im = z.im * dd + bb * zn[1];
     }
 }
 
+/// The affine map x <- D x + B z of one block over one interval, with what the
+/// update needs to know about D ahead of time.
+#[derive(Clone, Debug)]
+pub struct BlockMap {
+    pub comps: Vec<usize>,
+    pub d: PerMode,
+    pub b: PerMode,
+    /// D is exactly zero at every mode (an equilibrium draw): x is not read.
+    pub d_zero: bool,
+    /// 1x1 blocks: for each run of [`CHUNK`] complex modes, whether D is exactly
+    /// zero throughout (then x = B z there, without reading x or D).
+    zero_runs: Vec<bool>,
+}
+
+impl BlockMap {
+    /// The map with D and B as given, except that for 1x1 blocks subnormal
+    /// decay factors of complex modes are flushed to zero: in the update each
+    /// would cost a microcode assist per product (a ring of fast modes at some
+    /// n; +30 % at n = 256), and x * 0 is what the update used for them anyway.
+    pub fn new(comps: Vec<usize>, mut d: PerMode, b: PerMode, n_complex: usize) -> Self {
+        let d_zero = d.data.iter().all(|&v| v == 0.0);
+        let mut zero_runs = Vec::new();
+        if d.dim == 1 {
+            let dc = &mut d.data[..n_complex];
+            zero_runs = dc.chunks(CHUNK).map(|r| r.iter().all(|&v| v == 0.0)).collect();
+            for v in dc {
+                if v.abs() < f64::MIN_POSITIVE {
+                    *v = 0.0;
+                }
+            }
+        }
+        BlockMap {
+            comps,
+            d,
+            b,
+            d_zero,
+            zero_runs,
+        }
+    }
+}
+
+/// The complex modes as their real and imaginary parts, in that order: the
+/// order in which they take normals from the stream.
+fn as_parts(x: &mut [Complex64]) -> &mut [f64] {
+    // SAFETY: `Complex<f64>` is `repr(C)` with fields `re`, `im`: a slice of n
+    // of them is 2n consecutive, aligned f64, borrowed mutably for as long.
+    unsafe { std::slice::from_raw_parts_mut(x.as_mut_ptr().cast::<f64>(), 2 * x.len()) }
+}
+
 /// Apply x <- D x + B z for every mode of one block (the affine map shared by the
 /// exact integrator and by equilibrium draws). For complex modes the real and
 /// imaginary parts get independent normals and B already carries the 1/sqrt(2).
-pub fn apply_affine(
-    x: &mut Fields,
-    comps: &[usize],
-    n_complex: usize,
-    d: &PerMode,
-    b: &PerMode,
-    noise: &mut Noise,
-) {
+/// Where D is zero, x = B z is written without reading x: the same numbers for
+/// any finite x.
+pub fn apply_affine(x: &mut Fields, n_complex: usize, map: &BlockMap, noise: &mut Noise) {
+    let BlockMap {
+        comps, d, b, d_zero, ..
+    } = map;
     let dim = d.dim;
     if dim == 1 {
         let f = &mut x.c[comps[0]];
         let (fc, fr) = f.split_at_mut(n_complex);
         let (dc, dr) = d.data.split_at(n_complex);
         let (bc, br) = b.data.split_at(n_complex);
+        if *d_zero {
+            // Normals straight into x, scaled in place while still in L1: no
+            // buffer in between, nothing read but B.
+            noise.fill_chunks(as_parts(fc), 2 * CHUNK, #[inline(always)] |at, zn| {
+                let k = at / 2;
+                scale_pairs(zn, &bc[k..k + zn.len() / 2]);
+            });
+            for (z, &bb) in fr.iter_mut().zip(br) {
+                *z = Complex64::new(bb * noise.normal(), 0.0);
+            }
+            return;
+        }
         // Normals in stream order: re, im of each mode in turn. `stream` hands
         // them over in slices of 2*CHUNK (L1-sized), and compiles this loop with
         // the generator for the instruction set in use.
-        const CHUNK: usize = 128;
         let mut k = 0;
+        let mut runs = map.zero_runs.iter();
         noise.stream(2 * fc.len(), 2 * CHUNK, #[inline(always)] |zn| {
             let len = zn.len() / 2;
-            affine_1x1(&mut fc[k..k + len], &dc[k..k + len], &bc[k..k + len], zn);
+            let zero = *runs.next().expect("one flag per run");
+            affine_1x1(&mut fc[k..k + len], &dc[k..k + len], &bc[k..k + len], zn, zero);
             k += len;
         });
         for ((z, &dd), &bb) in fr.iter_mut().zip(dr).zip(br) {

@@ -182,6 +182,70 @@ fn stream_with<const HOW: u8, F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: 
     }
 }
 
+/// [`Noise::fill_chunks`] with generator `HOW`. The buffered normals go to the
+/// front of `out`; after them whole blocks of `chunk` (rounded down to LANES)
+/// are drawn straight into `out`, so every draw but the last is a full block
+/// whatever the buffer held. Each slice handed to `f` starts at an even offset
+/// and ends where the normals drawn so far end, rounded down to an even
+/// count, except the last one, which ends at the end of `out`.
+#[inline(always)]
+fn fill_chunks_with<const HOW: u8, F: FnMut(usize, &mut [f64])>(
+    z: &mut Noise,
+    out: &mut [f64],
+    chunk: usize,
+    mut f: F,
+) {
+    let n = out.len();
+    let block = (chunk / LANES * LANES).max(LANES);
+    let mut ready = n.min(z.end - z.pos);
+    // Usually a few numbers: a plain loop beats a call to memcpy.
+    for (o, &b) in out[..ready].iter_mut().zip(&z.buf[z.pos..z.pos + ready]) {
+        *o = b;
+    }
+    z.pos += ready;
+    let mut done = 0;
+    while ready < n {
+        let m = block.min(n - ready) / LANES * LANES;
+        if m > 0 {
+            z.core.generate_by::<HOW>(&mut out[ready..ready + m]);
+            ready += m;
+        } else {
+            // Fewer than LANES left: one block of LANES through the buffer,
+            // the rest kept for the next call (the buffer is empty here).
+            let t = n - ready;
+            z.core.generate_by::<HOW>(&mut z.buf[..LANES]);
+            out[ready..].copy_from_slice(&z.buf[..t]);
+            (z.pos, z.end) = (t, LANES);
+            ready = n;
+        }
+        let upto = if ready == n { n } else { ready & !1 };
+        if upto > done {
+            f(done, &mut out[done..upto]);
+            done = upto;
+        }
+    }
+    if done < n {
+        f(done, &mut out[done..]);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn fill_chunks_avx2<F: FnMut(usize, &mut [f64])>(z: &mut Noise, out: &mut [f64], chunk: usize, f: F) {
+    fill_chunks_with::<BRANCHY, F>(z, out, chunk, f)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq,avx512bw")]
+fn fill_chunks_avx512<F: FnMut(usize, &mut [f64])>(
+    z: &mut Noise,
+    out: &mut [f64],
+    chunk: usize,
+    f: F,
+) {
+    fill_chunks_with::<MARKED, F>(z, out, chunk, f)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn stream_avx2<F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, f: F) {
@@ -195,6 +259,17 @@ fn stream_avx512<F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, f: F) 
 }
 
 impl Core {
+    /// [`Core::generate`] ([`DISPATCH`]), or the generator for one instruction
+    /// set inlined into a caller compiled for it ([`BRANCHY`], [`MARKED`]).
+    #[inline(always)]
+    fn generate_by<const HOW: u8>(&mut self, out: &mut [f64]) {
+        match HOW {
+            DISPATCH => self.generate(out),
+            BRANCHY => generate_with::<false>(self, out),
+            _ => generate_with::<true>(self, out),
+        }
+    }
+
     fn generate(&mut self, out: &mut [f64]) {
         debug_assert_eq!(out.len() % LANES, 0);
         match self.level {
@@ -344,11 +419,7 @@ impl Noise {
             }
             self.buf.grow_to(avail + need);
             let out = &mut self.buf[avail..avail + need];
-            match HOW {
-                DISPATCH => self.core.generate(out),
-                BRANCHY => generate_with::<false>(&mut self.core, out),
-                _ => generate_with::<true>(&mut self.core, out),
-            }
+            self.core.generate_by::<HOW>(out);
             self.pos = 0;
             self.end = avail + need;
         }
@@ -371,6 +442,27 @@ impl Noise {
             #[cfg(target_arch = "x86_64")]
             Level::Avx512 => unsafe { stream_avx512(self, n, chunk, f) },
             _ => stream_with::<BRANCHY, F>(self, n, chunk, f),
+        }
+    }
+
+    /// Fill `out` with the next normals, the same as `fill(out)`, and hand them
+    /// to `f` in consecutive slices of about `chunk` as soon as they are drawn,
+    /// while they are still in the L1 cache, with each slice's offset in
+    /// `out`: `f` may transform them in place (scale them, say), so a consumer
+    /// that puts its result where the normals go needs no buffer of its own.
+    /// Every slice starts at an even offset and has even length, but the last
+    /// (pairs of normals stay together: the real and imaginary parts of a
+    /// complex mode). `f` is compiled with the generator for the instruction
+    /// set in use, as in [`Noise::stream`].
+    pub fn fill_chunks<F: FnMut(usize, &mut [f64])>(&mut self, out: &mut [f64], chunk: usize, f: F) {
+        assert!(chunk > 0);
+        match self.core.level {
+            // SAFETY: the level was checked by `Level::available`.
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2 => unsafe { fill_chunks_avx2(self, out, chunk, f) },
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx512 => unsafe { fill_chunks_avx512(self, out, chunk, f) },
+            _ => fill_chunks_with::<BRANCHY, F>(self, out, chunk, f),
         }
     }
 
