@@ -39,12 +39,23 @@ fn cpu() -> f64 {
     ts.s as f64 + ts.ns as f64 * 1e-9
 }
 #[repr(C)]
-struct libc_ts { s: i64, ns: i64 }
-unsafe extern "C" { fn clock_gettime(c: i32, t: *mut libc_ts) -> i32; }
+struct libc_ts {
+    s: i64,
+    ns: i64,
+}
+unsafe extern "C" {
+    fn clock_gettime(c: i32, t: *mut libc_ts) -> i32;
+}
 
 fn main() {
-    let n: usize = std::env::args().nth(1).map(|s| s.parse().unwrap()).unwrap_or(256);
-    let trials: usize = std::env::args().nth(2).map(|s| s.parse().unwrap()).unwrap_or(15);
+    let n: usize = std::env::args()
+        .nth(1)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(256);
+    let trials: usize = std::env::args()
+        .nth(2)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(15);
     let text = SCENE.replace("n = 256", &format!("n = {n}"));
     let p = Plan::new(flicker::scene::parse(&text, "b", "b", &[]).unwrap()).unwrap();
     let ms = &p.modes;
@@ -58,18 +69,35 @@ fn main() {
         let m = flicker::integrate::exact::AffineMaps::exact(&p.ops, ms, p.model.kt(), 50.0 * 0.01);
         let d = &m.blocks[0].d.data;
         let z = d.iter().filter(|&&v| v == 0.0).count();
-        let sub = d.iter().filter(|&&v| v != 0.0 && v.abs() < f64::MIN_POSITIVE).count();
+        let sub = d
+            .iter()
+            .filter(|&&v| v != 0.0 && v.abs() < f64::MIN_POSITIVE)
+            .count();
         let chunks = d[..ms.n_complex].chunks(128).count();
-        let zc = d[..ms.n_complex].chunks(128).filter(|c| c.iter().all(|&v| v == 0.0)).count();
-        let nzc = d[..ms.n_complex].chunks(128).filter(|c| c.iter().all(|&v| v != 0.0)).count();
-        println!("modes {modes}: d zero {z}, subnormal {sub}; chunks {chunks}: all-zero {zc}, all-nonzero {nzc}");
+        let zc = d[..ms.n_complex]
+            .chunks(128)
+            .filter(|c| c.iter().all(|&v| v == 0.0))
+            .count();
+        let nzc = d[..ms.n_complex]
+            .chunks(128)
+            .filter(|c| c.iter().all(|&v| v != 0.0))
+            .count();
+        println!(
+            "modes {modes}: d zero {z}, subnormal {sub}; chunks {chunks}: all-zero {zc}, all-nonzero {nzc}"
+        );
         return;
     }
     let reps = ((0.1 / (modes as f64 * 2.5e-9)) as usize).max(3);
-    if let Some(only) = std::env::var("ONLY").ok().and_then(|s| s.parse::<usize>().ok()) {
+    if let Some(only) = std::env::var("ONLY")
+        .ok()
+        .and_then(|s| s.parse::<usize>().ok())
+    {
         for _ in 0..trials * reps {
             match only {
-                0 => { noise.fill(&mut buf); black_box(&mut buf); }
+                0 => {
+                    noise.fill(&mut buf);
+                    black_box(&mut buf);
+                }
                 1 => p.integrator.advance(&mut x, Gap::Steps(50), &mut noise),
                 _ => p.equilibrium.apply(&mut x, ms.n_complex, &mut noise),
             }
@@ -86,13 +114,24 @@ fn main() {
             let (t0, c0) = (Instant::now(), cpu());
             for _ in 0..reps {
                 match k {
-                    0 => { noise.fill(&mut buf); black_box(&mut buf); }
+                    0 => {
+                        noise.fill(&mut buf);
+                        black_box(&mut buf);
+                    }
                     1 => p.integrator.advance(&mut x, Gap::Steps(50), &mut noise),
                     2 => p.equilibrium.apply(&mut x, ms.n_complex, &mut noise),
-                    3 => { noise.fill_chunks(&mut big, 128, |at, z| sp(z, &bvec[at/2..])); }
-                    4 => { noise.fill_chunks(&mut big, 256, |at, z| sp(z, &bvec[at/2..])); }
-                    5 => { noise.fill_chunks(&mut big, 512, |at, z| sp(z, &bvec[at/2..])); }
-                    _ => { noise.fill_chunks(&mut big, 256, |at, z| sd(z, &bvec[at/2..])); }
+                    3 => {
+                        noise.fill_chunks(&mut big, 128, |at, z| sp(z, &bvec[at / 2..]));
+                    }
+                    4 => {
+                        noise.fill_chunks(&mut big, 256, |at, z| sp(z, &bvec[at / 2..]));
+                    }
+                    5 => {
+                        noise.fill_chunks(&mut big, 512, |at, z| sp(z, &bvec[at / 2..]));
+                    }
+                    _ => {
+                        noise.fill_chunks(&mut big, 256, |at, z| sd(z, &bvec[at / 2..]));
+                    }
                 }
             }
             let w = t0.elapsed().as_secs_f64() / reps as f64;
@@ -103,25 +142,54 @@ fn main() {
     }
     assert!(x.all_finite());
     let ns = |s: f64| s / modes as f64 * 1e9;
-    for k in 3..K { println!("variant {k}: wall {:.3} cpu {:.3} ns/mode  ({:.3} x floor cpu)", ns(best[k]), ns(bestc[k]), bestc[k] / bestc[0]); }
-    println!("n={n} wall ns/mode: floor {:.3} upd {:.3} static {:.3} | upd/floor {:.1}% static/floor {:.3}",
-        ns(best[0]), ns(best[1]), ns(best[2]), 100.0 * best[0] / best[1], best[2] / best[0]);
-    println!("n={n} cpu  ns/mode: floor {:.3} upd {:.3} static {:.3} | upd/floor {:.1}% static/floor {:.3}",
-        ns(bestc[0]), ns(bestc[1]), ns(bestc[2]), 100.0 * bestc[0] / bestc[1], bestc[2] / bestc[0]);
+    for k in 3..K {
+        println!(
+            "variant {k}: wall {:.3} cpu {:.3} ns/mode  ({:.3} x floor cpu)",
+            ns(best[k]),
+            ns(bestc[k]),
+            bestc[k] / bestc[0]
+        );
+    }
+    println!(
+        "n={n} wall ns/mode: floor {:.3} upd {:.3} static {:.3} | upd/floor {:.1}% static/floor {:.3}",
+        ns(best[0]),
+        ns(best[1]),
+        ns(best[2]),
+        100.0 * best[0] / best[1],
+        best[2] / best[0]
+    );
+    println!(
+        "n={n} cpu  ns/mode: floor {:.3} upd {:.3} static {:.3} | upd/floor {:.1}% static/floor {:.3}",
+        ns(bestc[0]),
+        ns(bestc[1]),
+        ns(bestc[2]),
+        100.0 * bestc[0] / bestc[1],
+        bestc[2] / bestc[0]
+    );
 }
 
 #[inline(always)]
 fn sp(z: &mut [f64], b: &[f64]) {
-    for (z, &bb) in z.chunks_exact_mut(2).zip(b) { z[0] *= bb; z[1] *= bb; }
+    for (z, &bb) in z.chunks_exact_mut(2).zip(b) {
+        z[0] *= bb;
+        z[1] *= bb;
+    }
 }
 #[inline(always)]
 fn sd(z: &mut [f64], b: &[f64]) {
     let (z8, zr) = z.as_chunks_mut::<8>();
     let (b4, br) = b.as_chunks::<4>();
-    for (z, b) in z8.iter_mut().zip(b4) { for j in 0..8 { z[j] *= b[j / 2]; } }
+    for (z, b) in z8.iter_mut().zip(b4) {
+        for j in 0..8 {
+            z[j] *= b[j / 2];
+        }
+    }
     let br = &b[b4.len().min(z8.len()) * 4..];
     let _ = br;
-    for (z, &bb) in zr.chunks_exact_mut(2).zip(br) { z[0] *= bb; z[1] *= bb; }
+    for (z, &bb) in zr.chunks_exact_mut(2).zip(br) {
+        z[0] *= bb;
+        z[1] *= bb;
+    }
 }
 #[allow(dead_code)]
 pub fn dstats(p: &Plan) {

@@ -29,6 +29,17 @@ impl Fields {
         }
     }
 
+    pub fn save(&self, w: &mut crate::checkpoint::codec::Enc) {
+        w.usize(self.c.len());
+        self.c.iter().for_each(|f| w.c64s(f));
+    }
+
+    /// Restore into fields of the plan's shape.
+    pub fn load(&mut self, r: &mut crate::checkpoint::codec::Dec) -> crate::error::Result<()> {
+        r.expect_u64(self.c.len() as u64, "number of fields")?;
+        self.c.iter_mut().try_for_each(|f| r.c64s_into(f, "field"))
+    }
+
     pub fn all_finite(&self) -> bool {
         self.c
             .iter()
@@ -264,7 +275,10 @@ impl BlockMap {
         let mut zero_runs = Vec::new();
         if d.dim == 1 {
             let dc = &mut d.data[..n_complex];
-            zero_runs = dc.chunks(CHUNK).map(|r| r.iter().all(|&v| v == 0.0)).collect();
+            zero_runs = dc
+                .chunks(CHUNK)
+                .map(|r| r.iter().all(|&v| v == 0.0))
+                .collect();
             for v in dc {
                 if v.abs() < f64::MIN_POSITIVE {
                     *v = 0.0;
@@ -296,7 +310,11 @@ fn as_parts(x: &mut [Complex64]) -> &mut [f64] {
 /// any finite x.
 pub fn apply_affine(x: &mut Fields, n_complex: usize, map: &BlockMap, noise: &mut Noise) {
     let BlockMap {
-        comps, d, b, d_zero, ..
+        comps,
+        d,
+        b,
+        d_zero,
+        ..
     } = map;
     let dim = d.dim;
     if dim == 1 {
@@ -307,10 +325,15 @@ pub fn apply_affine(x: &mut Fields, n_complex: usize, map: &BlockMap, noise: &mu
         if *d_zero {
             // Normals straight into x, scaled in place while still in L1: no
             // buffer in between, nothing read but B.
-            noise.fill_chunks(as_parts(fc), 2 * CHUNK, #[inline(always)] |at, zn| {
-                let k = at / 2;
-                scale_pairs(zn, &bc[k..k + zn.len() / 2]);
-            });
+            noise.fill_chunks(
+                as_parts(fc),
+                2 * CHUNK,
+                #[inline(always)]
+                |at, zn| {
+                    let k = at / 2;
+                    scale_pairs(zn, &bc[k..k + zn.len() / 2]);
+                },
+            );
             for (z, &bb) in fr.iter_mut().zip(br) {
                 *z = Complex64::new(bb * noise.normal(), 0.0);
             }
@@ -321,12 +344,23 @@ pub fn apply_affine(x: &mut Fields, n_complex: usize, map: &BlockMap, noise: &mu
         // the generator for the instruction set in use.
         let mut k = 0;
         let mut runs = map.zero_runs.iter();
-        noise.stream(2 * fc.len(), 2 * CHUNK, #[inline(always)] |zn| {
-            let len = zn.len() / 2;
-            let zero = *runs.next().expect("one flag per run");
-            affine_1x1(&mut fc[k..k + len], &dc[k..k + len], &bc[k..k + len], zn, zero);
-            k += len;
-        });
+        noise.stream(
+            2 * fc.len(),
+            2 * CHUNK,
+            #[inline(always)]
+            |zn| {
+                let len = zn.len() / 2;
+                let zero = *runs.next().expect("one flag per run");
+                affine_1x1(
+                    &mut fc[k..k + len],
+                    &dc[k..k + len],
+                    &bc[k..k + len],
+                    zn,
+                    zero,
+                );
+                k += len;
+            },
+        );
         for ((z, &dd), &bb) in fr.iter_mut().zip(dr).zip(br) {
             z.re = z.re * dd + bb * noise.normal();
             z.im = 0.0;
