@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
 """Reference: the vectorised numpy exact-OU loop, x <- x*d + b*(z1 + 1j*z2), on the
 same number of complex modes as benches/throughput.rs (n = 256: 32769 packed modes).
-numpy's elementwise code is single-threaded, so the rate is per core.
+numpy's elementwise code is single-threaded, so the rate is per core. Times are
+the thread's on-CPU time (time.thread_time): the machine is shared, as in
+benches/throughput.rs, which runs this script side by side.
 
     python3 benches/numpy_exact_ou.py          (needs numpy; not a project dependency)
 """
@@ -46,9 +48,9 @@ def rate(f, reps, trials=3):
         rng = np.random.default_rng(12345 + t)
         d, b = coefficients(rng)
         x = np.zeros(MODES, dtype=np.complex128)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         x = f(x, d, b, rng, reps)
-        s = time.perf_counter() - t0
+        s = time.thread_time() - t0
         assert np.isfinite(x).all()
         best = max(best, reps * MODES / s)
     return best
@@ -58,14 +60,14 @@ def main():
     rng = np.random.default_rng(0)
     d, b = coefficients(rng)
     x = np.zeros(MODES, dtype=np.complex128)
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     naive(x, d, b, rng, 20)  # warm-up and calibration
-    reps = max(10, int(SECONDS / ((time.perf_counter() - t0) / 20)))
-    t0 = time.perf_counter()
+    reps = max(10, int(SECONDS / ((time.thread_time() - t0) / 20)))
+    t0 = time.thread_time()
     z = np.empty(2 * MODES)
     for _ in range(reps):
         rng.standard_normal(out=z)
-    ns_normal = (time.perf_counter() - t0) / (reps * 2 * MODES) * 1e9
+    ns_normal = (time.thread_time() - t0) / (reps * 2 * MODES) * 1e9
     r_naive = rate(naive, reps)
     r_inplace = rate(in_place, reps)
     print(f"numpy {np.__version__}, {MODES} complex modes, {reps} updates per measurement, best of 3")

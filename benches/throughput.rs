@@ -1,14 +1,17 @@
 //! Throughput of the normal generator and of the exact Ornstein–Uhlenbeck
-//! update against its floor, the cost of drawing the normals it consumes.
+//! update against its floor, the cost of drawing the normals it consumes,
+//! side by side with the numpy baseline (`benches/numpy_exact_ou.py`, run by
+//! this benchmark when python3 with numpy is there).
 //!
 //!     cargo bench --bench throughput
 //!
 //! Unit: one complex mode-update = one packed mode of one field advanced once
 //! (the unit of `Plan::mode_updates_per_replica`); it takes 2 normals. The floor
 //! of an update is the time `Noise::fill` takes to draw its normals alone, on
-//! the instruction set the update runs with. Every measurement is the best of
-//! several trials, the trials of a table taking turns, so that load from
-//! elsewhere on the machine hits all of them alike.
+//! the instruction set the update runs with. One-thread times are on-CPU
+//! times of the measuring thread (the machine is shared). Every measurement is
+//! the best of several trials, the trials of a table taking turns, so that load
+//! from elsewhere on the machine hits all of them alike.
 
 use flicker::integrate::{Fields, Gap};
 use flicker::noise::{Level, Noise};
@@ -60,30 +63,39 @@ fn plan(n: usize) -> Plan {
 }
 
 /// Seconds per call of `f`, with the repetition count calibrated to TRIAL.
+/// Time is this thread's on-CPU time where Linux reports it (else wall time):
+/// the machine is shared, and wall time would count other jobs' turns on the
+/// core as ours.
 struct Timer {
     reps: usize,
+}
+
+/// This thread's clock: on-CPU seconds (Linux schedstat), else wall seconds.
+fn now() -> f64 {
+    static START: std::sync::LazyLock<Instant> = std::sync::LazyLock::new(Instant::now);
+    cpu_time().unwrap_or_else(|| START.elapsed().as_secs_f64())
 }
 
 impl Timer {
     fn calibrate(mut f: impl FnMut()) -> Timer {
         f();
-        let t = Instant::now();
+        let t = now();
         let mut k = 0;
-        while t.elapsed().as_secs_f64() < 0.02 {
+        while now() - t < 0.02 {
             f();
             k += 1;
         }
-        let per = t.elapsed().as_secs_f64() / k as f64;
+        let per = (now() - t) / k as f64;
         Timer {
             reps: ((TRIAL / per) as usize).max(3),
         }
     }
     fn time(&self, mut f: impl FnMut()) -> f64 {
-        let t = Instant::now();
+        let t = now();
         for _ in 0..self.reps {
             f();
         }
-        t.elapsed().as_secs_f64() / self.reps as f64
+        (now() - t) / self.reps as f64
     }
 }
 
@@ -195,11 +207,30 @@ fn one_thread(p: &Plan, t: &Timer, replica: u64) -> [f64; 3] {
     [upd, eq, floor]
 }
 
-/// This thread's time on a CPU so far, seconds (Linux schedstat; else None).
-/// Unlike wall time it does not grow while another job holds the core.
+/// This thread's time on a CPU so far, seconds (Linux CLOCK_THREAD_CPUTIME_ID,
+/// exact to the nanosecond; else None). Unlike wall time it does not grow
+/// while another job holds the core.
+#[cfg(all(target_os = "linux", target_pointer_width = "64"))]
 fn cpu_time() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+    #[repr(C)]
+    struct Timespec {
+        sec: i64,
+        nsec: i64,
+    }
+    unsafe extern "C" {
+        fn clock_gettime(clock: i32, t: *mut Timespec) -> i32;
+    }
+    const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+    let mut t = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec (two 64-bit fields on 64-bit
+    // Linux) into the valid, exclusively borrowed `t`.
+    let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    (rc == 0).then(|| t.sec as f64 + t.nsec as f64 * 1e-9)
+}
+
+#[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
+fn cpu_time() -> Option<f64> {
+    None
 }
 
 /// (wall seconds, largest on-CPU seconds of one replica) for `replicas`
@@ -225,6 +256,21 @@ fn wall(p: &Plan, pool: &rayon::ThreadPool, replicas: usize, reps: usize) -> (f6
             .reduce(|| 0.0, f64::max)
     });
     (t.elapsed().as_secs_f64(), cpu)
+}
+
+/// The numpy baseline's best rate per core, run now so that both see the same
+/// machine (None without python3 and numpy).
+fn numpy_rate() -> Option<f64> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/numpy_exact_ou.py");
+    let out = std::process::Command::new("python3")
+        .arg(script)
+        .output()
+        .ok()?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("numpy per core (best form):"))?;
+    line.rsplit(' ').next()?.parse().ok()
 }
 
 fn pool(threads: usize) -> rayon::ThreadPool {
@@ -304,7 +350,16 @@ fn exact_ou_tables() {
         1e9 / (2.0 * floor_rate),
         100.0 * eff
     );
-    println!("(numpy reference per core: python3 benches/numpy_exact_ou.py)");
+    match numpy_rate() {
+        Some(np) => println!(
+            "numpy baseline (benches/numpy_exact_ou.py, same run, on-CPU): {np:.3e} mode-updates/s per core; \
+             flicker / numpy = {:.1}x per core",
+            rate / np
+        ),
+        None => {
+            println!("numpy baseline not run (needs python3 with numpy: benches/numpy_exact_ou.py)")
+        }
+    }
     println!();
 
     // Replicas: more replicas than threads share the pool.

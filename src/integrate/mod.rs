@@ -392,3 +392,89 @@ pub fn apply_affine(x: &mut Fields, n_complex: usize, map: &BlockMap, noise: &mu
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The reference: x <- d x + b z mode by mode, normals one at a time.
+    fn naive(x: &mut [Complex64], n_complex: usize, d: &[f64], b: &[f64], noise: &mut Noise) {
+        for (m, z) in x.iter_mut().enumerate() {
+            let re = noise.normal();
+            if m < n_complex {
+                let im = noise.normal();
+                // What the update does with a subnormal decay factor.
+                let dd = if d[m].abs() < f64::MIN_POSITIVE {
+                    0.0
+                } else {
+                    d[m]
+                };
+                *z = Complex64::new(z.re * dd + b[m] * re, z.im * dd + b[m] * im);
+            } else {
+                *z = Complex64::new(z.re * d[m] + b[m] * re, 0.0);
+            }
+        }
+    }
+
+    /// The fused 1x1 paths (all-zero D straight into x, all-zero runs, subnormal
+    /// D flushed) give the bits of the plain formula, and leave the stream where
+    /// the plain formula leaves it.
+    #[test]
+    fn fused_1x1_update_matches_the_plain_formula() {
+        let (n_complex, modes) = (1000, 1003);
+        let coef = |i: usize| 0.5 + (i as f64 * 0.37).sin().abs();
+        let b: Vec<f64> = (0..modes).map(coef).collect();
+        let cases: [Vec<f64>; 3] = [
+            vec![0.0; modes],
+            (0..modes)
+                .map(|i| {
+                    if (200..460).contains(&i) {
+                        0.0
+                    } else {
+                        coef(i + 7) * 0.9
+                    }
+                })
+                .collect(),
+            (0..modes)
+                .map(|i| {
+                    if i % 3 == 0 {
+                        1e-310
+                    } else {
+                        coef(i + 3) * 0.5
+                    }
+                })
+                .collect(),
+        ];
+        for (c, d) in cases.iter().enumerate() {
+            let mut pd = PerMode::new(1, modes);
+            pd.data.copy_from_slice(d);
+            let mut pb = PerMode::new(1, modes);
+            pb.data.copy_from_slice(&b);
+            let map = BlockMap::new(vec![0], pd, pb, n_complex);
+            let start: Vec<Complex64> = (0..modes)
+                .map(|i| Complex64::new(coef(i + 1), if i < n_complex { -coef(i) } else { 0.0 }))
+                .collect();
+            for skip in [0, 1, 3, 255] {
+                let mut z1 = Noise::for_replica(5, c as u64);
+                let mut z2 = Noise::for_replica(5, c as u64);
+                for _ in 0..skip {
+                    z1.normal();
+                    z2.normal();
+                }
+                let mut x = Fields {
+                    c: vec![start.clone()],
+                };
+                let mut want = start.clone();
+                for _ in 0..3 {
+                    apply_affine(&mut x, n_complex, &map, &mut z1);
+                    naive(&mut want, n_complex, d, &b, &mut z2);
+                }
+                let same = x.c[0].iter().zip(&want).all(|(a, b)| {
+                    a.re.to_bits() == b.re.to_bits() && a.im.to_bits() == b.im.to_bits()
+                });
+                assert!(same, "case {c}, skip {skip}");
+                assert_eq!(z1.normal().to_bits(), z2.normal().to_bits());
+            }
+        }
+    }
+}

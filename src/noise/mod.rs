@@ -572,12 +572,24 @@ mod tests {
         let mut k = 0;
         while got.len() < n {
             let m = sizes[k % sizes.len()].min(n - got.len());
-            match k % 3 {
+            match k % 4 {
                 0 => got.extend_from_slice(z.batch(m)),
                 1 => {
                     let mut b = vec![0.0; m];
                     z.fill(&mut b);
                     got.extend(b);
+                }
+                2 => {
+                    // Slices handed over in order, even-aligned, covering `b`.
+                    let mut b = vec![0.0; m];
+                    let mut at = 0;
+                    z.fill_chunks(&mut b, 10, |o, s| {
+                        assert!(o == at && o % 2 == 0);
+                        at += s.len();
+                        s.iter_mut().for_each(|v| *v = -*v);
+                    });
+                    assert_eq!(at, m);
+                    got.extend(b.iter().map(|v| -v));
                 }
                 _ => got.extend((0..m).map(|_| z.normal())),
             }
