@@ -225,7 +225,7 @@ fn cpu_time() -> Option<f64> {
     // SAFETY: clock_gettime writes one timespec (two 64-bit fields on 64-bit
     // Linux) into the valid, exclusively borrowed `t`.
     let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut t) };
-    (rc == 0).then(|| t.sec as f64 + t.nsec as f64 * 1e-9)
+    (rc == 0).then_some(t.sec as f64 + t.nsec as f64 * 1e-9)
 }
 
 #[cfg(not(all(target_os = "linux", target_pointer_width = "64")))]
