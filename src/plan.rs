@@ -248,7 +248,30 @@ impl Plan {
         let c = 0usize; // the height: every model's first component
         let cname = model.components()[c];
         let mut observers: Vec<Box<dyn ObserverSpec>> = Vec::new();
-        if let Some(sp) = &scene.observe.spectrum {
+        let two_sheet = scene.membrane.two_sheet.is_some();
+        if two_sheet {
+            // Block lengths from each mode's own block: a slow thickness must not
+            // stretch the blocks of a fast centre.
+            let integ = integrator.as_ref();
+            let factor = |block: usize, every: u64| {
+                let op = &ops[block];
+                let dim = op.energy.dim;
+                move |m: usize| -> f64 {
+                    if stepping == Stepping::Independent {
+                        return 0.0;
+                    }
+                    integ.step_factor(op.rates[m * dim]).powf(every as f64)
+                }
+            };
+            observers.extend(two_sheet_observers(
+                &scene,
+                model.as_ref(),
+                &kinetics,
+                &ms,
+                &factor,
+            ));
+        }
+        if let Some(sp) = scene.observe.spectrum.as_ref().filter(|_| !two_sheet) {
             let bins = Binning::new(&ms, sp.bins);
             let n_obs = scene.run.steps / sp.every;
             let m = model.as_ref();
@@ -269,7 +292,7 @@ impl Plan {
                 bins_doc(sp.bins, &ms),
             )));
         }
-        if let Some(cs) = &scene.observe.correlation {
+        if let Some(cs) = scene.observe.correlation.as_ref().filter(|_| !two_sheet) {
             let bins = Binning::new(&ms, cs.bins);
             let n_obs = scene.run.steps / cs.every;
             let m = model.as_ref();
@@ -638,6 +661,67 @@ impl Plan {
         );
         out
     }
+}
+
+/// The two-sheet model's thickness and centre modes, each one group with its
+/// spectrum (observe.spectrum) and relaxation rate (observe.correlation).
+fn two_sheet_observers<F: Fn(usize) -> f64>(
+    scene: &Scene,
+    m: &dyn Model,
+    kinetics: &Kinetics,
+    ms: &ModeSet,
+    factor_for: &dyn Fn(usize, u64) -> F,
+) -> Vec<Box<dyn ObserverSpec>> {
+    let dt = scene.dynamics.dt;
+    let mut out: Vec<Box<dyn ObserverSpec>> = Vec::new();
+    let blocks = m.blocks();
+    for (group, comp) in [("thickness", 0usize), ("centre", 1usize)] {
+        let cname = m.components()[comp];
+        let block = blocks
+            .iter()
+            .position(|b| b.components.contains(&comp))
+            .expect("every component is in a block");
+        let mut parts: Vec<Box<dyn ObserverSpec>> = Vec::new();
+        if let Some(sp) = &scene.observe.spectrum {
+            let bins = Binning::new(ms, sp.bins);
+            let n_obs = scene.run.steps / sp.every;
+            parts.push(Box::new(SpectrumSpec::new(
+                vec![model::Channel::single("S", comp)],
+                cname,
+                sp.every,
+                bins,
+                ms,
+                |c, k| m.spectrum_theory(c, ms.q[k]),
+                &factor_for(block, sp.every),
+                n_obs,
+                bins_doc(sp.bins, ms),
+            )));
+        }
+        if let Some(cs) = &scene.observe.correlation {
+            let bins = Binning::new(ms, cs.bins);
+            let n_obs = scene.run.steps / cs.every;
+            let rate = |k: usize| m.rates_theory(block, ms.q[k], kinetics)[0];
+            parts.push(Box::new(CorrelationSpec::new(
+                vec![model::Channel::single("C", comp)],
+                None,
+                cname,
+                cs.every,
+                cs.max_lag as usize,
+                dt,
+                bins,
+                ms,
+                |a, b, k, t| m.correlation_theory(a, b, ms.q[k], t, kinetics),
+                rate,
+                &factor_for(block, cs.every),
+                n_obs,
+                bins_doc(cs.bins, ms),
+            )));
+        }
+        if !parts.is_empty() {
+            out.push(Box::new(crate::observe::modes::ModeSpec::new(group, parts)));
+        }
+    }
+    out
 }
 
 /// Largest stable dt of an explicit scheme over all modes (2/stiffest rate when

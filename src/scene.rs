@@ -14,6 +14,7 @@ use toml::{Table, Value};
 pub enum ModelKind {
     ElasticSurface,
     Director,
+    TwoSheet,
 }
 
 impl ModelKind {
@@ -21,6 +22,7 @@ impl ModelKind {
         match self {
             ModelKind::ElasticSurface => "elastic-surface",
             ModelKind::Director => "director",
+            ModelKind::TwoSheet => "two-sheet",
         }
     }
 }
@@ -87,6 +89,50 @@ pub struct Membrane {
     pub kt: f64,
     /// The director model's extra parameters (None for the elastic surface).
     pub director: Option<DirectorSpec>,
+    /// The two-sheet model's parameters (None for the one-sheet models).
+    pub two_sheet: Option<TwoSheetSpec>,
+}
+
+/// In-plane elasticity of one sheet of the two-sheet model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SheetKind {
+    /// Fluid bilayer: with `stretching` (area compressibility K_a) its longitudinal
+    /// in-plane displacement costs K_a q^2; without, the sheet is laterally
+    /// incompressible (its in-plane longitudinal velocity is zero).
+    Fluid { stretching: Option<f64> },
+    /// Harmonic polymerized network with Lame coefficients mu, lambda.
+    Tethered { lame_mu: f64, lame_lambda: f64 },
+}
+
+/// One sheet of the two-sheet model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SheetSpec {
+    pub kappa: f64,
+    pub tension: f64,
+    pub kind: SheetKind,
+    /// Friction zeta = 1/L0 of the bare (permeation) mobility L0; None: impermeable
+    /// (except under kinetics "rouse", where it is the free-draining friction).
+    pub friction: Option<f64>,
+}
+
+impl SheetSpec {
+    /// Longitudinal in-plane modulus B (energy B q^2 |u_L|^2), None if incompressible.
+    pub fn longitudinal_modulus(&self) -> Option<f64> {
+        match self.kind {
+            SheetKind::Fluid { stretching } => stretching,
+            SheetKind::Tethered {
+                lame_mu,
+                lame_lambda,
+            } => Some(2.0 * lame_mu + lame_lambda),
+        }
+    }
+}
+
+/// Two flat sheets a mean distance `separation` apart (sheet 1 on top).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TwoSheetSpec {
+    pub separation: f64,
+    pub sheets: [SheetSpec; 2],
 }
 
 /// How the director moves.
@@ -293,6 +339,18 @@ const SCHEMA: &[&str] = &[
     "membrane.tension",
     "membrane.kT",
     "membrane.tilt_modulus",
+    "membrane.separation",
+    "membrane.sheet",
+    "membrane.stretching",
+    "membrane.lame_mu",
+    "membrane.lame_lambda",
+    "membrane.second.kappa",
+    "membrane.second.tension",
+    "membrane.second.sheet",
+    "membrane.second.stretching",
+    "membrane.second.lame_mu",
+    "membrane.second.lame_lambda",
+    "membrane.second.friction",
     "box.n",
     "box.length",
     "dynamics.kinetics",
@@ -799,12 +857,13 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     // Each model adds its name here and a ModelKind.
     let model = match r.choice(
         "membrane.model",
-        &["elastic-surface", "director"],
+        &["elastic-surface", "director", "two-sheet"],
         Some("elastic-surface"),
         "the membrane model",
     )? {
         "elastic-surface" => ModelKind::ElasticSurface,
         "director" => ModelKind::Director,
+        "two-sheet" => ModelKind::TwoSheet,
         other => unreachable!("choice() returned {other}, which is not in its list"),
     };
     let kappa = r.f64(
@@ -851,12 +910,14 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             ),
         ));
     }
-    let membrane = Membrane {
+    let two_sheet = read_two_sheet(r, model, kappa, tension, length, n)?;
+    let mut membrane = Membrane {
         model,
         kappa,
         tension,
         kt,
         director: director_spec.clone(),
+        two_sheet,
     };
     let box_ = BoxSpec {
         n: n as usize,
@@ -932,6 +993,11 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         dt,
         allow_unstable,
     };
+    if let Some(ts) = membrane.two_sheet.as_mut() {
+        // dynamics.friction (zeta = 1/L0) applies to both sheets unless sheet 2 has its own.
+        ts.sheets[0].friction = friction;
+        ts.sheets[1].friction = ts.sheets[1].friction.or(friction);
+    }
 
     let steps = r.u64("run.steps", None, 1, MAX_STEPS, "number of time steps")?;
     let equilibration = r.u64("run.equilibration", Some(0), 0, MAX_STEPS, "")?;
@@ -1140,6 +1206,171 @@ fn unstable_band(kappa: f64, tension: f64, k2: Option<f64>, length: f64, n: u64)
     )
 }
 
+/// Keys only the two-sheet model reads.
+const TWO_SHEET_KEYS: &[&str] = &[
+    "membrane.separation",
+    "membrane.sheet",
+    "membrane.stretching",
+    "membrane.lame_mu",
+    "membrane.lame_lambda",
+    "membrane.second",
+];
+
+/// The two-sheet model's keys: separation, each sheet's kind and in-plane moduli,
+/// and `[membrane.second]` overrides for sheet 2 (every key not given there is
+/// sheet 1's). Other models refuse them.
+fn read_two_sheet(
+    r: &Reader,
+    model: ModelKind,
+    kappa: f64,
+    tension: f64,
+    length: f64,
+    n: u64,
+) -> Result<Option<TwoSheetSpec>> {
+    if model != ModelKind::TwoSheet {
+        for k in TWO_SHEET_KEYS {
+            if r.lookup(k).is_some() {
+                return Err(Error::input(format!(
+                    "{}: {k} is only used by membrane.model = \"two-sheet\" (this scene's model is \"{}\")",
+                    r.at(k),
+                    model.name()
+                )));
+            }
+        }
+        return Ok(None);
+    }
+    r.has_table("membrane.second")?;
+    let separation = r.f64(
+        "membrane.separation",
+        None,
+        Range::Positive,
+        "mean distance d between the two sheets, length units",
+    )?;
+    let kind = |prefix: &str, default: Option<SheetKind>| -> Result<SheetKind> {
+        let key = |k: &str| format!("{prefix}{k}");
+        let default_name = match default {
+            Some(SheetKind::Tethered { .. }) => "tethered",
+            _ => "fluid",
+        };
+        let name = r.choice(
+            &key("sheet"),
+            &["fluid", "tethered"],
+            Some(default_name),
+            "in-plane nature of the sheet",
+        )?;
+        let refuse = |k: &str, why: &str| -> Result<()> {
+            let path = key(k);
+            if r.lookup(&path).is_some() {
+                return Err(Error::input(format!(
+                    "{}: {path} is only used by {why} (this sheet is \"{name}\")",
+                    r.at(&path)
+                )));
+            }
+            Ok(())
+        };
+        if name == "fluid" {
+            refuse("lame_mu", "a tethered sheet")?;
+            refuse("lame_lambda", "a tethered sheet")?;
+            let inherited = match default {
+                Some(SheetKind::Fluid { stretching }) => stretching,
+                _ => None,
+            };
+            let stretching = r
+                .f64_opt(&key("stretching"), Range::Positive)?
+                .or(inherited);
+            return Ok(SheetKind::Fluid { stretching });
+        }
+        refuse("stretching", "a fluid sheet (area compressibility)")?;
+        let (mu0, la0) = match default {
+            Some(SheetKind::Tethered {
+                lame_mu,
+                lame_lambda,
+            }) => (Some(lame_mu), Some(lame_lambda)),
+            _ => (None, None),
+        };
+        let lame_mu = r.f64(
+            &key("lame_mu"),
+            mu0,
+            Range::Positive,
+            "shear modulus mu of the tethered sheet, energy per area",
+        )?;
+        let lame_lambda = r.f64(
+            &key("lame_lambda"),
+            la0,
+            Range::Any,
+            "Lame coefficient lambda of the tethered sheet, energy per area",
+        )?;
+        if lame_lambda <= -lame_mu {
+            let path = key("lame_lambda");
+            let v = r.lookup(&path).unwrap();
+            return Err(r.bad(
+                &path,
+                v,
+                &format!(
+                    "> -lame_mu = {:e} (the 2D bulk modulus mu + lambda must be positive, else the flat sheet is unstable)",
+                    -lame_mu
+                ),
+            ));
+        }
+        Ok(SheetKind::Tethered {
+            lame_mu,
+            lame_lambda,
+        })
+    };
+    let first = SheetSpec {
+        kappa,
+        tension,
+        kind: kind("membrane.", None)?,
+        friction: None,
+    };
+    let kappa2 = r.f64(
+        "membrane.second.kappa",
+        Some(kappa),
+        Range::Positive,
+        "bending rigidity of sheet 2",
+    )?;
+    let tension2 = r.f64(
+        "membrane.second.tension",
+        Some(tension),
+        Range::Any,
+        "surface tension of sheet 2",
+    )?;
+    let q_min = 2.0 * std::f64::consts::PI / length;
+    if tension2 <= -kappa2 * q_min * q_min {
+        let v = r.lookup("membrane.second.tension").unwrap();
+        return Err(r.bad(
+            "membrane.second.tension",
+            v,
+            &format!(
+                "> -kappa*(2 pi/L)^2 = {:.6e} (sheet 2): {}",
+                -kappa2 * q_min * q_min,
+                unstable_band(kappa2, tension2, None, length, n)
+            ),
+        ));
+    }
+    let second = SheetSpec {
+        kappa: kappa2,
+        tension: tension2,
+        kind: kind("membrane.second.", Some(first.kind))?,
+        friction: r.f64_opt("membrane.second.friction", Range::Positive)?,
+    };
+    if first.longitudinal_modulus().is_some() != second.longitudinal_modulus().is_some() {
+        let key = if r.lookup("membrane.second.sheet").is_some() {
+            "membrane.second.sheet"
+        } else {
+            "membrane.sheet"
+        };
+        return Err(Error::input(format!(
+            "{}: {key}: a sheet with in-plane elasticity next to a laterally incompressible fluid sheet is not supported: give the fluid sheet an area compressibility (stretching) or make both sheets incompressible fluids",
+            r.at(key)
+        )));
+    }
+    Ok(Some(TwoSheetSpec {
+        separation,
+        sheets: [first, second],
+    }))
+}
+
 /// The director model's keys; the elastic surface refuses them.
 fn read_director(r: &Reader, model: ModelKind) -> Result<Option<DirectorSpec>> {
     if model != ModelKind::Director {
@@ -1295,6 +1526,34 @@ pub fn resolved_toml(s: &Scene) -> String {
     );
     if let Some(d) = &s.membrane.director {
         out += &format!("tilt_modulus = {}\n", f(d.tilt_modulus));
+    }
+    if let Some(ts) = &s.membrane.two_sheet {
+        let kind = |k: &SheetKind| match *k {
+            SheetKind::Fluid { stretching } => format!(
+                "sheet = \"fluid\"\n{}",
+                stretching.map_or(String::new(), |b| format!("stretching = {}\n", f(b)))
+            ),
+            SheetKind::Tethered {
+                lame_mu,
+                lame_lambda,
+            } => format!(
+                "sheet = \"tethered\"\nlame_mu = {}\nlame_lambda = {}\n",
+                f(lame_mu),
+                f(lame_lambda)
+            ),
+        };
+        out += &format!("separation = {}\n", f(ts.separation));
+        out += &kind(&ts.sheets[0].kind);
+        let b = &ts.sheets[1];
+        out += &format!(
+            "\n[membrane.second]\nkappa = {}\ntension = {}\n{}",
+            f(b.kappa),
+            f(b.tension),
+            kind(&b.kind)
+        );
+        if let Some(z) = b.friction {
+            out += &format!("friction = {}\n", f(z));
+        }
     }
     out += &format!("\n[box]\nn = {}\nlength = {}\n", s.box_.n, f(s.box_.length));
     let d = &s.dynamics;

@@ -5,6 +5,7 @@
 
 pub mod director;
 pub mod elastic_surface;
+pub mod two_sheet;
 
 use crate::kinetics::Kinetics;
 use crate::linalg::Mat;
@@ -99,5 +100,6 @@ pub fn from_scene(s: &Scene) -> Box<dyn Model> {
     match s.membrane.model {
         ModelKind::ElasticSurface => Box::new(elastic_surface::ElasticSurface::from_scene(s)),
         ModelKind::Director => Box::new(director::DirectorModel::from_scene(s)),
+        ModelKind::TwoSheet => Box::new(two_sheet::TwoSheet::from_scene(s)),
     }
 }
