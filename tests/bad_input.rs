@@ -57,6 +57,72 @@ const CASES: &[(&str, &str, &str)] = &[
         "duplicate key",
         "duplicate_key.toml:5:",
     ),
+    // two-sheet model (membrane.model = "two-sheet")
+    (
+        "two_sheet_negative_separation.toml",
+        "membrane.separation = -1.0",
+        "must be a finite number > 0",
+    ),
+    (
+        "two_sheet_missing_separation.toml",
+        "missing key membrane.separation",
+        "mean distance d",
+    ),
+    (
+        "two_sheet_unknown_sheet.toml",
+        "membrane.sheet = \"liquid\"",
+        "one of \"fluid\", \"tethered\"",
+    ),
+    (
+        "two_sheet_lame_on_fluid.toml",
+        "membrane.lame_mu is only used by a tethered sheet",
+        "two_sheet_lame_on_fluid.toml:6:",
+    ),
+    (
+        "two_sheet_missing_lame.toml",
+        "missing key membrane.lame_mu",
+        "shear modulus",
+    ),
+    (
+        "two_sheet_lame_unstable.toml",
+        "membrane.lame_lambda = -3.0",
+        "2D bulk modulus mu + lambda must be positive",
+    ),
+    (
+        "two_sheet_stretching_zero.toml",
+        "membrane.stretching = 0.0",
+        "> 0",
+    ),
+    (
+        "two_sheet_stretching_on_tethered.toml",
+        "membrane.stretching is only used by a fluid sheet",
+        "two_sheet_stretching_on_tethered.toml:8:",
+    ),
+    (
+        "two_sheet_key_on_helfrich.toml",
+        "membrane.separation is only used by membrane.model = \"two-sheet\"",
+        "two_sheet_key_on_helfrich.toml:3:",
+    ),
+    (
+        "two_sheet_second_typo.toml",
+        "unknown key membrane.second.kapa",
+        "known in [membrane.second]",
+    ),
+    (
+        "two_sheet_second_unstable.toml",
+        "membrane.second.tension = -10.0",
+        "physically unstable",
+    ),
+    (
+        "two_sheet_mixed_inplane.toml",
+        "membrane.second.sheet",
+        "not supported",
+    ),
+    (
+        "two_sheet_second_friction_negative.toml",
+        "membrane.second.friction = -1.0",
+        "> 0",
+    ),
     // checkpoint cadence
     (
         "checkpoint_every_zero.toml",
@@ -92,7 +158,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "unknown_key_typo.toml",
         "unknown key membrane.kapa",
-        "known in [membrane]: kT, kappa, model, tension",
+        "known in [membrane]: kT, kappa, ",
     ),
     (
         "unknown_key_extra.toml",
