@@ -270,6 +270,30 @@ impl Plan {
                 &ms,
                 &factor,
             ));
+            if let Some(fl) = &scene.observe.flicker {
+                let m = model.as_ref();
+                // Segments decorrelate with the modes that fluctuate within one: modes
+                // slower than the lowest frequency 2 pi/(N Delta) leak only a linear
+                // trend (relative size sqrt(rate N Delta)), so they do not set blocks.
+                let f = factor(0, fl.every);
+                let w1 = 2.0 * std::f64::consts::PI / (fl.segment as f64 * fl.every as f64 * dt);
+                let slowest_factor = (0..ms.len())
+                    .filter(|&k| ops[0].rates[k * ops[0].energy.dim] >= w1)
+                    .map(&f)
+                    .fold(0.0, f64::max);
+                observers.push(Box::new(crate::observe::flicker::FlickerSpec::new(
+                    c,
+                    cname,
+                    fl.every,
+                    fl.segment as usize,
+                    dt,
+                    &ms,
+                    |k, t| m.correlation_theory(c, c, ms.q[k], t, &kinetics),
+                    (fl.fit_omega_min, fl.fit_omega_max),
+                    slowest_factor,
+                    scene.run.steps / fl.every,
+                )));
+            }
         }
         if let Some(sp) = scene.observe.spectrum.as_ref().filter(|_| !two_sheet) {
             let bins = Binning::new(&ms, sp.bins);
@@ -749,6 +773,9 @@ fn observer_everys(s: &Scene) -> Vec<u64> {
     }
     if let Some(c) = &s.observe.correlation {
         v.push(c.every);
+    }
+    if let Some(f) = &s.observe.flicker {
+        v.push(f.every);
     }
     if let Some(m) = &s.observe.msd {
         v.push(m.every);

@@ -228,8 +228,19 @@ pub struct ResponseSpec {
     pub q_max: f64,
 }
 
+/// Single-point power spectrum and flicker correlation length (two-sheet thickness).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlickerSpec {
+    pub every: u64,
+    /// Observations per periodogram segment.
+    pub segment: u64,
+    pub fit_omega_min: Option<f64>,
+    pub fit_omega_max: Option<f64>,
+}
+
 #[derive(Clone, Debug, PartialEq)]
 pub struct Observe {
+    pub flicker: Option<FlickerSpec>,
     pub spectrum: Option<SpectrumSpec>,
     pub correlation: Option<CorrelationSpec>,
     pub msd: Option<MsdSpec>,
@@ -241,6 +252,7 @@ impl Observe {
     /// Whether any observer needs the trajectory (time correlations).
     pub fn dynamic(&self) -> bool {
         self.correlation.is_some()
+            || self.flicker.is_some()
             || self.msd.is_some()
             || self.scattering.is_some()
             || self.response.is_some()
@@ -375,6 +387,10 @@ const SCHEMA: &[&str] = &[
     "observe.correlation.max_lag",
     "observe.correlation.bins",
     "observe.correlation.director",
+    "observe.flicker.every",
+    "observe.flicker.segment",
+    "observe.flicker.fit_omega_min",
+    "observe.flicker.fit_omega_max",
     "observe.msd.every",
     "observe.msd.max_lag",
     "observe.scattering.k",
@@ -1048,6 +1064,55 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     } else {
         None
     };
+    let flicker = if r.has_table("observe.flicker")? {
+        if model != ModelKind::TwoSheet {
+            return Err(Error::input(format!(
+                "{}: observe.flicker is only used by membrane.model = \"two-sheet\" (this scene's model is \"{}\")",
+                r.at("observe.flicker"),
+                model.name()
+            )));
+        }
+        let every = r.u64("observe.flicker.every", Some(1), 1, steps, "")?;
+        let most = (steps / every).min(4096);
+        let segment = r.u64(
+            "observe.flicker.segment",
+            Some(128.min(most)),
+            4,
+            most.max(4),
+            "observations per periodogram segment",
+        )?;
+        if segment.saturating_mul(every) > steps {
+            let v = r.lookup("observe.flicker.segment").unwrap();
+            return Err(r.bad(
+                "observe.flicker.segment",
+                v,
+                &format!(
+                    "at most run.steps/every = {} so that one segment fits",
+                    steps / every
+                ),
+            ));
+        }
+        let fit_omega_min = r.f64_opt("observe.flicker.fit_omega_min", Range::Positive)?;
+        let fit_omega_max = r.f64_opt("observe.flicker.fit_omega_max", Range::Positive)?;
+        if let (Some(a), Some(b)) = (fit_omega_min, fit_omega_max) {
+            if a >= b {
+                let v = r.lookup("observe.flicker.fit_omega_max").unwrap();
+                return Err(r.bad(
+                    "observe.flicker.fit_omega_max",
+                    v,
+                    &format!("> observe.flicker.fit_omega_min = {a:e}"),
+                ));
+            }
+        }
+        Some(FlickerSpec {
+            every,
+            segment,
+            fit_omega_min,
+            fit_omega_max,
+        })
+    } else {
+        None
+    };
     let msd = if r.has_table("observe.msd")? {
         let (every, max_lag) = r.lagged("observe.msd", steps)?;
         Some(MsdSpec { every, max_lag })
@@ -1112,6 +1177,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         None
     };
     if spectrum.is_none()
+        && flicker.is_none()
         && correlation.is_none()
         && msd.is_none()
         && scattering.is_none()
@@ -1123,6 +1189,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         )));
     }
     let observe = Observe {
+        flicker,
         spectrum,
         correlation,
         msd,
@@ -1637,6 +1704,18 @@ pub fn resolved_toml(s: &Scene) -> String {
         }
         if let Some(t) = sc.fit_t_max {
             out += &format!("fit_t_max = {t:e}\n");
+        }
+    }
+    if let Some(fl) = &s.observe.flicker {
+        out += &format!(
+            "\n[observe.flicker]\nevery = {}\nsegment = {}\n",
+            fl.every, fl.segment
+        );
+        if let Some(w) = fl.fit_omega_min {
+            out += &format!("fit_omega_min = {}\n", f(w));
+        }
+        if let Some(w) = fl.fit_omega_max {
+            out += &format!("fit_omega_max = {}\n", f(w));
         }
     }
     if let Some(m) = &s.observe.msd {

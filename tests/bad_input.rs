@@ -123,6 +123,16 @@ const CASES: &[(&str, &str, &str)] = &[
         "membrane.second.friction = -1.0",
         "> 0",
     ),
+    (
+        "flicker_on_helfrich.toml",
+        "observe.flicker is only used by membrane.model = \"two-sheet\"",
+        "flicker_on_helfrich.toml:29:",
+    ),
+    (
+        "flicker_segment_too_long.toml",
+        "observe.flicker.segment = 11",
+        "at most",
+    ),
     // checkpoint cadence
     (
         "checkpoint_every_zero.toml",

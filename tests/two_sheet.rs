@@ -344,3 +344,32 @@ fn thickness_fdt() {
             });
     assert_consistent(&z, "thickness FDT");
 }
+
+/// The single-point thickness power spectrum and the flicker correlation length
+/// in the squeeze-flow regime (impermeable, kd <= 0.22, tensionless: Gamma_t ~ q^6,
+/// S_t ~ q^-4), against the exact expectation of the sampled periodogram; the
+/// fitted exponent m of P ~ w^-m within 0.1 of Brochard–Lennon's 4/3.
+#[test]
+fn flicker_power_spectrum_four_thirds() {
+    let text = format!(
+        "{}\n[observe.flicker]\nevery = 1\nsegment = 128\n",
+        scene("separation = 0.1", ZIMM, 64.0, 4e3, 10240, 10)
+            .replace("n = 16", "n = 32")
+            .replace("[observe.spectrum]\nevery = 1\n", "")
+            .replace("[observe.correlation]\nevery = 1\nmax_lag = 10\n", "")
+    );
+    let secs = run(&text, &[]);
+    let f = section(&secs, "flicker");
+    for (name, label) in [("P", "P(w)"), ("xi", "xi(w)")] {
+        let z = &f.z.iter().find(|(n, _)| n == name).unwrap().1;
+        assert_consistent(z, label);
+    }
+    let (m, dm, mt) = (
+        data(f, "exponent")[0],
+        data(f, "exponent_err")[0],
+        data(f, "exponent_fit_theory")[0],
+    );
+    eprintln!("P ~ w^-m: m = {m:.4} +- {dm:.4}, theory fit {mt:.4}");
+    assert!((m - mt).abs() < 4.0 * dm);
+    assert!((m - 4.0 / 3.0).abs() < 0.1, "{m}");
+}

@@ -5,6 +5,7 @@
 
 pub mod blocks;
 pub mod correlation;
+pub mod flicker;
 pub mod modes;
 pub mod msd;
 pub mod response;
