@@ -131,7 +131,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "flicker_segment_too_long.toml",
         "observe.flicker.segment = 11",
-        "at most",
+        "must be an integer in [4, 10]",
     ),
     // checkpoint cadence
     (

@@ -373,3 +373,88 @@ fn flicker_power_spectrum_four_thirds() {
     assert!((m - mt).abs() < 4.0 * dm);
     assert!((m - 4.0 / 3.0).abs() < 0.1, "{m}");
 }
+
+/// Checkpoints: the thickness/centre groups (spectrum and correlation at their own
+/// cadences inside one observer) and the flicker segments survive repeated stops
+/// at any thread count bit for bit. (Checked to fail when the flicker observer's
+/// segment position is not saved.)
+#[test]
+fn two_sheet_checkpoint_resume_is_bit_identical() {
+    use flicker::checkpoint::{self, Every, signal::Stop};
+    use flicker::ensemble::{self, Control};
+    use flicker::observe::Data;
+    let text = format!(
+        "{}\n[observe.flicker]\nevery = 1\nsegment = 16\n",
+        scene(
+            "separation = 1.0\nsheet = \"tethered\"\nlame_mu = 2.0\nlame_lambda = 1.0\n\n[membrane.second]\nkappa = 2.0",
+            ZIMM,
+            8.0,
+            0.2,
+            1500,
+            6
+        )
+        .replace("[observe.spectrum]\nevery = 1", "[observe.spectrum]\nevery = 3")
+        .replace("[observe.correlation]\nevery = 1", "[observe.correlation]\nevery = 2")
+        .replace("replicas = 2", "replicas = 4")
+    );
+    let p = plan(&text, &[]);
+    let bits = |secs: &[flicker::observe::Section]| -> Vec<(String, Vec<u64>)> {
+        let mut out = Vec::new();
+        for s in secs {
+            for (name, d) in &s.datasets {
+                let v = match d {
+                    Data::F64(v) | Data::F64x2(v, _, _) => v.iter().map(|x| x.to_bits()).collect(),
+                    Data::U64(v) => v.clone(),
+                };
+                out.push((format!("{}/{name}", s.group), v));
+            }
+        }
+        out
+    };
+    let pool = |n: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .unwrap()
+    };
+    let pb = indicatif::ProgressBar::hidden();
+    let want = bits(
+        &pool(2)
+            .install(|| ensemble::run(&p, 0..4, &pb))
+            .unwrap()
+            .sections,
+    );
+    let d = std::env::temp_dir().join(format!("flicker-two-sheet-ckpt-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let ckpt = d.join("c.checkpoint");
+    let mut loaded = None;
+    let mut sessions = 0;
+    let got = loop {
+        sessions += 1;
+        let stop = Stop::never();
+        if sessions < 5 {
+            stop.trigger(7);
+        }
+        let control = Control {
+            every: Some(Every::Steps(200)),
+            checkpoint: Some(ckpt.clone()),
+            stop,
+            resume: loaded.as_ref(),
+        };
+        let threads = 1 + sessions % 2;
+        match pool(threads)
+            .install(|| ensemble::run_with(&p, 0..4, &pb, &control))
+            .unwrap()
+        {
+            Some(out) => break out,
+            None => loaded = Some(checkpoint::read(&ckpt).unwrap()),
+        }
+    };
+    std::fs::remove_dir_all(&d).ok();
+    assert_eq!(sessions, 5);
+    let got = bits(&got.sections);
+    assert!(
+        got.iter().any(|(n, _)| n == "flicker/P") && got.iter().any(|(n, _)| n == "centre/rate")
+    );
+    assert_eq!(got, want);
+}
