@@ -1094,15 +1094,15 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         }
         let fit_omega_min = r.f64_opt("observe.flicker.fit_omega_min", Range::Positive)?;
         let fit_omega_max = r.f64_opt("observe.flicker.fit_omega_max", Range::Positive)?;
-        if let (Some(a), Some(b)) = (fit_omega_min, fit_omega_max) {
-            if a >= b {
-                let v = r.lookup("observe.flicker.fit_omega_max").unwrap();
-                return Err(r.bad(
-                    "observe.flicker.fit_omega_max",
-                    v,
-                    &format!("> observe.flicker.fit_omega_min = {a:e}"),
-                ));
-            }
+        if let (Some(a), Some(b)) = (fit_omega_min, fit_omega_max)
+            && a >= b
+        {
+            let v = r.lookup("observe.flicker.fit_omega_max").unwrap();
+            return Err(r.bad(
+                "observe.flicker.fit_omega_max",
+                v,
+                &format!("> observe.flicker.fit_omega_min = {a:e}"),
+            ));
         }
         Some(FlickerSpec {
             every,

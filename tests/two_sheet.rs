@@ -58,7 +58,8 @@ fn slope(q: &[f64], y: &[f64], rel: &[f64], lo: f64, hi: f64) -> (f64, f64) {
     for i in 0..q.len() {
         if q[i] < lo * (1.0 - 1e-9)
             || q[i] > hi * (1.0 + 1e-9)
-            || !(y[i] > 0.0)
+            || y[i].is_nan()
+            || y[i] <= 0.0
             || !rel[i].is_finite()
         {
             continue;

@@ -129,7 +129,9 @@ impl FlickerSpec {
         let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
         for k in 1..self.nf() {
             let w = self.omega[k];
-            if w < self.fit.0 || w > self.fit.1 || !(p[k] > 0.0) || !(rel[k] > 0.0) {
+            // NaN p or rel fails the comparisons and is skipped.
+            let usable = p[k] > 0.0 && rel[k] > 0.0;
+            if w < self.fit.0 || w > self.fit.1 || !usable {
                 continue;
             }
             let wt = 1.0 / (rel[k] * rel[k]);

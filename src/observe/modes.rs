@@ -101,7 +101,7 @@ impl Accumulator for ModeAcc<'_> {
         self.count += 1;
         let step = self.count * self.spec.every;
         for (a, p) in self.accs.iter_mut().zip(&self.spec.parts) {
-            if step % p.every() == 0 {
+            if step.is_multiple_of(p.every()) {
                 a.observe(x);
             }
         }
