@@ -5,6 +5,8 @@
 
 pub mod blocks;
 pub mod correlation;
+pub mod flicker;
+pub mod modes;
 pub mod msd;
 pub mod response;
 pub mod scattering;
