@@ -1697,6 +1697,7 @@ fn read_dispersion_scene(r: &Reader, name: &str, overrides: &[String]) -> Result
             tension,
             kt,
             director,
+            two_sheet: None,
         },
         density,
         viscosity,

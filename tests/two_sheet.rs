@@ -383,7 +383,6 @@ fn flicker_power_spectrum_four_thirds() {
 fn two_sheet_checkpoint_resume_is_bit_identical() {
     use flicker::checkpoint::{self, Every, signal::Stop};
     use flicker::ensemble::{self, Control};
-    use flicker::observe::Data;
     let text = format!(
         "{}\n[observe.flicker]\nevery = 1\nsegment = 16\n",
         scene(
@@ -399,19 +398,6 @@ fn two_sheet_checkpoint_resume_is_bit_identical() {
         .replace("replicas = 2", "replicas = 4")
     );
     let p = plan(&text, &[]);
-    let bits = |secs: &[flicker::observe::Section]| -> Vec<(String, Vec<u64>)> {
-        let mut out = Vec::new();
-        for s in secs {
-            for (name, d) in &s.datasets {
-                let v = match d {
-                    Data::F64(v) | Data::F64x2(v, _, _) => v.iter().map(|x| x.to_bits()).collect(),
-                    Data::U64(v) => v.clone(),
-                };
-                out.push((format!("{}/{name}", s.group), v));
-            }
-        }
-        out
-    };
     let pool = |n: usize| {
         rayon::ThreadPoolBuilder::new()
             .num_threads(n)

@@ -125,3 +125,22 @@ pub fn assert_calibrated(z: &[f64], label: &str) {
         "{label}: rms z over {k} bins = {rms:.3}"
     );
 }
+
+/// Every dataset of a result as raw bits, for bit-identity comparisons.
+pub fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
+    use flicker::observe::Data;
+    let mut out = Vec::new();
+    for s in secs {
+        for (name, d) in &s.datasets {
+            let v = match d {
+                Data::F64(v) | Data::F64x2(v, _, _) | Data::F64xN(v, _) => {
+                    v.iter().map(|x| x.to_bits()).collect()
+                }
+                Data::U64(v) => v.clone(),
+                Data::Strings(v) => v.iter().flat_map(|s| s.bytes().map(u64::from)).collect(),
+            };
+            out.push((format!("{}/{name}", s.group), v));
+        }
+    }
+    out
+}
