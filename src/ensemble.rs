@@ -43,7 +43,8 @@ pub fn run(plan: &Plan, range: Range<u64>, progress: &ProgressBar) -> Result<Out
             pool.add_replica(r, s);
         }
     }
-    let (merged, sections) = reduce(plan, &pools);
+    let (merged, mut sections) = reduce(plan, &pools);
+    sampler_section(plan, &mut sections);
     let n = range.end - range.start;
     Ok(Outcome {
         series: merged,
@@ -53,6 +54,26 @@ pub fn run(plan: &Plan, range: Range<u64>, progress: &ProgressBar) -> Result<Out
         wall_seconds: start.elapsed().as_secs_f64(),
         mode_updates: plan.mode_updates_per_replica() * n,
     })
+}
+
+/// Monte Carlo acceptance counters of the integrator (summed over this run's
+/// replicas), as a `/sampler` section.
+fn sampler_section(plan: &Plan, sections: &mut Vec<Section>) {
+    let stats = plan.integrator.stats();
+    if stats.is_empty() {
+        return;
+    }
+    let mut sec = Section::new("sampler");
+    let get = |k: &str| stats.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
+    sec.report = format!(
+        "Sampler {}: {} of {} moves accepted (acceptance rate {:.4})\n",
+        plan.integrator.name(),
+        get("accepted").unwrap_or(0.0),
+        get("proposed").unwrap_or(0.0),
+        get("acceptance").unwrap_or(f64::NAN)
+    );
+    sec.attrs = stats;
+    sections.push(sec);
 }
 
 /// Merged series and reduced sections of pools (one per observer).

@@ -5,6 +5,7 @@ use crate::error::{Error, Result};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::exact::{AffineMaps, Exact};
 use crate::integrate::explicit::{Explicit, Scheme};
+use crate::integrate::nonlinear::{NlScheme, NonlinearIntegrator};
 use crate::integrate::slaved::SlavedDraw;
 use crate::integrate::{BlockOps, Gap, Integrator, block_ops};
 use crate::kinetics::Kinetics;
@@ -158,11 +159,15 @@ impl Plan {
         let mut notes = Vec::new();
         let dynamic = scene.observe.dynamic();
         let kind = scene.dynamics.integrator;
+        let nonlinear = model.nonlinear(&ms);
         let stepping = match kind {
             IntegratorKind::Exact if dynamic => Stepping::Jump,
             IntegratorKind::Exact => Stepping::Independent,
             _ => Stepping::EveryDt,
         };
+        if let Some(f) = &nonlinear {
+            notes.extend(f.describe());
+        }
         let dt_max = explicit_dt_max(&ops, kind, stiffest.0);
         if kind.is_explicit() {
             let x = stiffest.0 * dt;
@@ -200,12 +205,37 @@ impl Plan {
             }
         }
         let gaps: Vec<Gap> = gaps.into_iter().collect();
-        let integrator: Box<dyn Integrator> = match kind {
+        let nl_scheme = match kind {
+            IntegratorKind::Etd1 => Some(NlScheme::Etd1),
+            IntegratorKind::Etd2 => Some(NlScheme::Etd2),
+            IntegratorKind::Heun if nonlinear.is_some() => Some(NlScheme::Heun),
+            IntegratorKind::Mala => Some(NlScheme::Mala),
+            IntegratorKind::Hmc => Some(NlScheme::Hmc {
+                steps: scene.dynamics.hmc_steps,
+            }),
+            _ => None,
+        };
+        let integrator: Box<dyn Integrator> = match (nl_scheme, &nonlinear) {
+            (Some(sch), Some(f)) => Box::new(NonlinearIntegrator::new(
+                sch,
+                f.clone(),
+                &ops,
+                &ms,
+                kt,
+                dt,
+            )),
+            (Some(sch), None) => {
+                unreachable!("scene validation allows {} only for nonlinear models", sch.name())
+            }
+            (None, Some(_)) => unreachable!("scene validation allows only nonlinear schemes here"),
+            (None, None) => match kind {
             IntegratorKind::Exact => Box::new(Exact::new(ops.clone(), ms.clone(), kt, dt, &gaps)),
             IntegratorKind::EulerMaruyama => {
                 Box::new(Explicit::new(Scheme::EulerMaruyama, &ops, &ms, kt, dt))
             }
             IntegratorKind::Heun => Box::new(Explicit::new(Scheme::Heun, &ops, &ms, kt, dt)),
+            _ => unreachable!("nonlinear schemes handled above"),
+            },
         };
         let equilibrium = AffineMaps::exact(&ops, &ms, kt, f64::INFINITY);
         if scene.run.initial == Initial::Flat && stepping == Stepping::Independent {
@@ -254,10 +284,26 @@ impl Plan {
             let m = model.as_ref();
             let th = |comp: usize, k: usize| m.spectrum_theory(comp, ms.q[k]);
             let mut channels = m.spectra();
-            if !sp.director {
+            // `observe.spectrum.director` switches the director model's extra channels.
+            if !sp.director && scene.membrane.model == crate::scene::ModelKind::Director {
                 channels.truncate(1);
             }
-            observers.push(Box::new(SpectrumSpec::new(
+            let kappa_r = m.height_self_energy(&ms, 0).map(|_| {
+                let doc = if ms.n <= 96 {
+                    "lattice sum of the discrete model (first order in kT, docs/tethered.md)"
+                } else {
+                    "continuum kappa + 3 kT Y/(16 pi kappa q^2) inside the nonlinear disc"
+                };
+                crate::observe::spectrum::KappaR::new(
+                    &bins,
+                    &ms,
+                    kt,
+                    |k| ops[0].energy.data[k],
+                    |k| m.height_self_energy(&ms, k).unwrap_or(0.0),
+                    doc.into(),
+                )
+            });
+            let mut spec = SpectrumSpec::new(
                 channels,
                 cname,
                 sp.every,
@@ -267,7 +313,9 @@ impl Plan {
                 &factor_for(sp.every),
                 n_obs,
                 bins_doc(sp.bins, &ms),
-            )));
+            );
+            spec.kappa_r = kappa_r;
+            observers.push(Box::new(spec));
         }
         if let Some(cs) = &scene.observe.correlation {
             let bins = Binning::new(&ms, cs.bins);
@@ -279,12 +327,13 @@ impl Plan {
             // The height is in block 0 of every model.
             let rate = |k: usize| m.rates_theory(0, ms.q[k], &kinetics)[0];
             let mut channels = m.correlations();
+            let director_model = scene.membrane.model == crate::scene::ModelKind::Director;
             let eigen_rates = |k: usize| {
                 let r = m.rates_theory(0, ms.q[k], &kinetics);
                 [r[0], r[1]]
             };
             let eigen = m.eigen_pair().filter(|_| cs.director);
-            if !cs.director {
+            if !cs.director && director_model {
                 channels.truncate(1);
             }
             observers.push(Box::new(CorrelationSpec::new(
@@ -547,6 +596,12 @@ impl Plan {
             }
             (IntegratorKind::Exact, _) => {
                 "time correlations need the trajectory, and the exact update is unbiased at any interval"
+            }
+            (IntegratorKind::Etd1 | IntegratorKind::Etd2, _) => {
+                "the model has a nonlinear force: its harmonic part is exact per step (exponential integrator), the nonlinear force explicit"
+            }
+            (IntegratorKind::Mala | IntegratorKind::Hmc, _) => {
+                "static observables only: a Metropolis-adjusted sampler is unbiased at any step (Fourier-accelerated mobility; no physical time)"
             }
             _ => "the scene asks for an explicit scheme",
         };

@@ -14,6 +14,7 @@ use toml::{Table, Value};
 pub enum ModelKind {
     ElasticSurface,
     Director,
+    Tethered,
 }
 
 impl ModelKind {
@@ -21,6 +22,7 @@ impl ModelKind {
         match self {
             ModelKind::ElasticSurface => "elastic-surface",
             ModelKind::Director => "director",
+            ModelKind::Tethered => "tethered",
         }
     }
 }
@@ -47,6 +49,14 @@ pub enum IntegratorKind {
     Exact,
     EulerMaruyama,
     Heun,
+    /// Exponential Euler: harmonic part exact, nonlinear force explicit (tethered).
+    Etd1,
+    /// Exponential Runge–Kutta 2 (predictor–corrector, common noise) (tethered).
+    Etd2,
+    /// Metropolis-adjusted Langevin with the exact harmonic proposal (statics).
+    Mala,
+    /// Fourier-accelerated hybrid Monte Carlo (statics).
+    Hmc,
 }
 
 impl IntegratorKind {
@@ -55,10 +65,19 @@ impl IntegratorKind {
             IntegratorKind::Exact => "exact",
             IntegratorKind::EulerMaruyama => "euler-maruyama",
             IntegratorKind::Heun => "heun",
+            IntegratorKind::Etd1 => "etd1",
+            IntegratorKind::Etd2 => "etd2",
+            IntegratorKind::Mala => "mala",
+            IntegratorKind::Hmc => "hmc",
         }
     }
+    /// Explicit in the harmonic part too (a stability limit on dt).
     pub fn is_explicit(self) -> bool {
-        !matches!(self, IntegratorKind::Exact)
+        matches!(self, IntegratorKind::EulerMaruyama | IntegratorKind::Heun)
+    }
+    /// Metropolis-adjusted samplers: exact statics at any step, no physical dynamics.
+    pub fn is_monte_carlo(self) -> bool {
+        matches!(self, IntegratorKind::Mala | IntegratorKind::Hmc)
     }
 }
 
@@ -87,6 +106,15 @@ pub struct Membrane {
     pub kt: f64,
     /// The director model's extra parameters (None for the elastic surface).
     pub director: Option<DirectorSpec>,
+    /// The tethered model's Lame coefficients (None for the other models).
+    pub tethered: Option<TetheredSpec>,
+}
+
+/// Lame coefficients of a tethered (polymerized) sheet, energy per area.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TetheredSpec {
+    pub mu: f64,
+    pub lambda: f64,
 }
 
 /// How the director moves.
@@ -118,7 +146,11 @@ pub struct Dynamics {
     pub kinetics: KineticsKind,
     pub viscosity: Option<f64>,
     pub friction: Option<f64>,
+    /// Tethered model: Rouse friction of the in-plane phonons (default: `friction`).
+    pub friction_inplane: Option<f64>,
     pub integrator: IntegratorKind,
+    /// HMC: leapfrog steps per trajectory.
+    pub hmc_steps: u64,
     pub dt: f64,
     /// Explicit opt-in to run an explicit scheme beyond its stability limit.
     pub allow_unstable: bool,
@@ -291,12 +323,16 @@ const SCHEMA: &[&str] = &[
     "membrane.tension",
     "membrane.kT",
     "membrane.tilt_modulus",
+    "membrane.lame_mu",
+    "membrane.lame_lambda",
     "box.n",
     "box.length",
     "dynamics.kinetics",
     "dynamics.viscosity",
     "dynamics.friction",
+    "dynamics.friction_inplane",
     "dynamics.integrator",
+    "dynamics.hmc_steps",
     "dynamics.dt",
     "dynamics.allow_unstable",
     "dynamics.director",
@@ -759,12 +795,13 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     // Each model adds its name here and a ModelKind.
     let model = match r.choice(
         "membrane.model",
-        &["elastic-surface", "director"],
+        &["elastic-surface", "director", "tethered"],
         Some("elastic-surface"),
         "the membrane model",
     )? {
         "elastic-surface" => ModelKind::ElasticSurface,
         "director" => ModelKind::Director,
+        "tethered" => ModelKind::Tethered,
         other => unreachable!("choice() returned {other}, which is not in its list"),
     };
     let kappa = r.f64(
@@ -787,6 +824,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     )?;
     let q_min = 2.0 * std::f64::consts::PI / length;
     let director_spec = read_director(r, model)?;
+    let tethered_spec = read_tethered(r, model)?;
     // Negative tension is allowed while every grid mode stays stable: the effective
     // tension at q_min stays positive (sigma > -kappa q_min^2 for the elastic surface,
     // sigma > -k2 kappa q_min^2/(k2 + kappa q_min^2) with a tilt modulus).
@@ -817,6 +855,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         tension,
         kt,
         director: director_spec.clone(),
+        tethered: tethered_spec,
     };
     let box_ = BoxSpec {
         n: n as usize,
@@ -867,15 +906,35 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             r.at("dynamics.friction")
         )));
     }
-    let integrator = match r.choice(
-        "dynamics.integrator",
-        &["exact", "euler-maruyama", "heun"],
-        Some("exact"),
-        "integrator",
-    )? {
+    let friction_inplane = r.f64_opt("dynamics.friction_inplane", Range::Positive)?;
+    if friction_inplane.is_some() && model != ModelKind::Tethered {
+        return Err(Error::input(format!(
+            "{}: dynamics.friction_inplane is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
+            r.at("dynamics.friction_inplane"),
+            model.name()
+        )));
+    }
+    if friction_inplane.is_some() && !needs_fric {
+        return Err(Error::input(format!(
+            "{}: dynamics.friction_inplane is the Rouse friction of the phonons, not used by kinetics = \"zimm\" (use \"rouse\" or \"rouse+zimm\", or remove the key)",
+            r.at("dynamics.friction_inplane")
+        )));
+    }
+    // A nonlinear model has no exact update; a linear one needs no nonlinear scheme.
+    let (choices, default): (&[&str], &str) = if model == ModelKind::Tethered {
+        (&["etd1", "etd2", "heun", "mala", "hmc"], "etd2")
+    } else {
+        (&["exact", "euler-maruyama", "heun"], "exact")
+    };
+    let iname = r.choice("dynamics.integrator", choices, Some(default), "integrator")?;
+    let integrator = match iname {
         "exact" => IntegratorKind::Exact,
         "euler-maruyama" => IntegratorKind::EulerMaruyama,
-        _ => IntegratorKind::Heun,
+        "heun" => IntegratorKind::Heun,
+        "etd1" => IntegratorKind::Etd1,
+        "etd2" => IntegratorKind::Etd2,
+        "mala" => IntegratorKind::Mala,
+        _ => IntegratorKind::Hmc,
     };
     let dt = r.f64(
         "dynamics.dt",
@@ -884,10 +943,26 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         "time step, time units",
     )?;
     let allow_unstable = r.bool("dynamics.allow_unstable", false)?;
+    // Leapfrog steps per HMC trajectory: by default a quarter period of the
+    // Fourier-accelerated harmonic motion (every mode's frequency is 1).
+    let hmc_default = ((std::f64::consts::FRAC_PI_2 / dt).round() as u64).clamp(1, 100_000);
+    let hmc_steps = if integrator == IntegratorKind::Hmc {
+        r.u64("dynamics.hmc_steps", Some(hmc_default), 1, 100_000, "")?
+    } else {
+        if r.lookup("dynamics.hmc_steps").is_some() {
+            return Err(Error::input(format!(
+                "{}: dynamics.hmc_steps is only used by dynamics.integrator = \"hmc\"",
+                r.at("dynamics.hmc_steps")
+            )));
+        }
+        0
+    };
     let dynamics = Dynamics {
         kinetics,
         viscosity,
         friction,
+        friction_inplane,
+        hmc_steps,
         integrator,
         dt,
         allow_unstable,
@@ -1021,6 +1096,13 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         scattering,
         response,
     };
+    if dynamics.integrator.is_monte_carlo() && observe.dynamic() {
+        return Err(Error::input(format!(
+            "{}: dynamics.integrator = \"{}\" samples statics only (its moves are not a physical dynamics): remove the time-correlation observers or use \"etd2\"",
+            r.at("dynamics.integrator"),
+            dynamics.integrator.name()
+        )));
+    }
 
     let mut scene = Scene {
         name: name.to_string(),
@@ -1096,6 +1178,44 @@ fn unstable_band(kappa: f64, tension: f64, k2: Option<f64>, length: f64, n: u64)
         worst.1,
         worst.2
     )
+}
+
+/// The tethered model's keys; the other models refuse them.
+fn read_tethered(r: &Reader, model: ModelKind) -> Result<Option<TetheredSpec>> {
+    if model != ModelKind::Tethered {
+        for k in ["membrane.lame_mu", "membrane.lame_lambda"] {
+            if r.lookup(k).is_some() {
+                return Err(Error::input(format!(
+                    "{}: {k} is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
+                    r.at(k),
+                    model.name()
+                )));
+            }
+        }
+        return Ok(None);
+    }
+    let mu = r.f64(
+        "membrane.lame_mu",
+        None,
+        Range::Positive,
+        "shear modulus mu (Lame), energy per area",
+    )?;
+    let lambda = r.f64(
+        "membrane.lame_lambda",
+        None,
+        Range::Any,
+        "Lame coefficient lambda, energy per area, > -mu",
+    )?;
+    // A stable 2D solid: mu > 0 and bulk modulus mu + lambda > 0.
+    if lambda <= -mu {
+        let v = r.lookup("membrane.lame_lambda").unwrap();
+        return Err(r.bad(
+            "membrane.lame_lambda",
+            v,
+            &format!("> -membrane.lame_mu = {:e} (a stable sheet has bulk modulus mu + lambda > 0)", -mu),
+        ));
+    }
+    Ok(Some(TetheredSpec { mu, lambda }))
 }
 
 /// The director model's keys; the elastic surface refuses them.
@@ -1207,6 +1327,9 @@ pub fn resolved_toml(s: &Scene) -> String {
     if let Some(d) = &s.membrane.director {
         out += &format!("tilt_modulus = {}\n", f(d.tilt_modulus));
     }
+    if let Some(t) = &s.membrane.tethered {
+        out += &format!("lame_mu = {}\nlame_lambda = {}\n", f(t.mu), f(t.lambda));
+    }
     out += &format!("\n[box]\nn = {}\nlength = {}\n", s.box_.n, f(s.box_.length));
     let d = &s.dynamics;
     out += &format!("\n[dynamics]\nkinetics = \"{}\"\n", d.kinetics.name());
@@ -1215,6 +1338,12 @@ pub fn resolved_toml(s: &Scene) -> String {
     }
     if let Some(z) = d.friction {
         out += &format!("friction = {}\n", f(z));
+    }
+    if let Some(z) = d.friction_inplane {
+        out += &format!("friction_inplane = {}\n", f(z));
+    }
+    if d.integrator == IntegratorKind::Hmc {
+        out += &format!("hmc_steps = {}\n", d.hmc_steps);
     }
     out += &format!(
         "integrator = \"{}\"\ndt = {}\nallow_unstable = {}\n",

@@ -364,6 +364,7 @@ impl Base {
             IntegratorKind::Exact => f64::INFINITY,
             IntegratorKind::EulerMaruyama => self.limit_em,
             IntegratorKind::Heun => self.limit_heun,
+            _ => f64::INFINITY,
         }
     }
 
@@ -528,6 +529,7 @@ impl Base {
             IntegratorKind::Exact => return Some(vec![0.0; bins.len()]),
             IntegratorKind::EulerMaruyama => Scheme::EulerMaruyama,
             IntegratorKind::Heun => Scheme::Heun,
+            _ => return None,
         };
         let rates = self.height_rates.as_ref()?;
         let s = &self.s_mode;
@@ -1160,6 +1162,7 @@ fn color(k: IntegratorKind) -> &'static str {
         IntegratorKind::Exact => "#1f77b4",
         IntegratorKind::EulerMaruyama => "#d62728",
         IntegratorKind::Heun => "#2ca02c",
+        _ => "#9467bd",
     }
 }
 

@@ -7,6 +7,7 @@
 
 pub mod exact;
 pub mod explicit;
+pub mod nonlinear;
 pub mod slaved;
 
 use crate::grid::ModeSet;
@@ -204,6 +205,23 @@ pub trait Integrator: Send + Sync {
     fn step_factor(&self, rate: f64) -> f64;
     /// Whether `advance` may jump across a gap in one update.
     fn jumps(&self) -> bool;
+    /// Advance under an extra constant force f whose harmonic equilibrium shift
+    /// is `shift` = E^{-1} f. For a linear model the forced dynamics of x is the
+    /// free dynamics of x - shift (exact, EM and Heun alike); an integrator with
+    /// a nonlinear force overrides this to evaluate its force at the true state.
+    fn advance_shifted(&self, x: &mut Fields, gap: Gap, noise: &mut Noise, shift: &Fields) {
+        for (t, s) in x.c.iter_mut().zip(&shift.c) {
+            t.iter_mut().zip(s).for_each(|(a, b)| *a -= b);
+        }
+        self.advance(x, gap, noise);
+        for (t, s) in x.c.iter_mut().zip(&shift.c) {
+            t.iter_mut().zip(s).for_each(|(a, b)| *a += b);
+        }
+    }
+    /// Counters a run reports (Monte Carlo acceptance), summed over replicas.
+    fn stats(&self) -> Vec<(String, f64)> {
+        vec![]
+    }
 }
 
 /// x <- d x + b (z_re + i z_im) for a run of complex modes of a 1x1 block.

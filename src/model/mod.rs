@@ -5,7 +5,10 @@
 
 pub mod director;
 pub mod elastic_surface;
+pub mod tethered;
 
+use crate::grid::ModeSet;
+use crate::integrate::nonlinear::NonlinearForce;
 use crate::kinetics::Kinetics;
 use crate::linalg::Mat;
 use crate::scene::{ModelKind, Scene};
@@ -90,6 +93,18 @@ pub trait Model: Send + Sync {
     fn msd_asymptote(&self, _kin: &Kinetics) -> Option<(f64, f64)> {
         None
     }
+    /// A force beyond the quadratic blocks (the tethered sheet's nonlinear strain):
+    /// dx/dt = -Lambda (E x + N(x)) + noise. A model that declares one is stepped
+    /// by the nonlinear integrators (`etd1`, `etd2`, `heun`, `mala`, `hmc`).
+    fn nonlinear(&self, _ms: &ModeSet) -> Option<std::sync::Arc<dyn NonlinearForce>> {
+        None
+    }
+    /// One-loop self-energy of the height at packed mode m (the correction to
+    /// E_h(q) from the nonlinear coupling, first order in kT), for models whose
+    /// rigidity renormalises: the spectrum observer then writes kappa_R.
+    fn height_self_energy(&self, _ms: &ModeSet, _m: usize) -> Option<f64> {
+        None
+    }
     /// One line per fact `flicker check` should print about the model.
     fn describe(&self) -> Vec<String>;
 }
@@ -99,5 +114,6 @@ pub fn from_scene(s: &Scene) -> Box<dyn Model> {
     match s.membrane.model {
         ModelKind::ElasticSurface => Box::new(elastic_surface::ElasticSurface::from_scene(s)),
         ModelKind::Director => Box::new(director::DirectorModel::from_scene(s)),
+        ModelKind::Tethered => Box::new(tethered::Tethered::from_scene(s)),
     }
 }

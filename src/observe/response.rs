@@ -8,7 +8,9 @@
 //! For a linear model the force shifts the equilibrium to x_f = E^{-1} f, and the
 //! forced dynamics of x is the free dynamics of x - x_f, for every integrator
 //! (exact, EM and Heun alike): the twin is advanced as x - x_f by the same
-//! integrator call. Nonlinear models will need a force hook of their own here.
+//! integrator call ([`Integrator::advance_shifted`]); a nonlinear integrator
+//! evaluates its force at the shifted-back state, so the twin carries the full
+//! nonlinear force.
 
 use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
@@ -157,14 +159,9 @@ impl Accumulator for ResponseAcc<'_> {
             return;
         }
         // The forced twin: x - x_f follows the free dynamics, with the same noise.
+        // A nonlinear integrator evaluates its force at the forced state itself.
         self.twin_noise.sync_from(noise);
-        for (t, s) in self.twin.c.iter_mut().zip(&self.spec.shift.c) {
-            t.iter_mut().zip(s).for_each(|(a, b)| *a -= b);
-        }
-        integrator.advance(&mut self.twin, gap, &mut self.twin_noise);
-        for (t, s) in self.twin.c.iter_mut().zip(&self.spec.shift.c) {
-            t.iter_mut().zip(s).for_each(|(a, b)| *a += b);
-        }
+        integrator.advance_shifted(&mut self.twin, gap, &mut self.twin_noise, &self.spec.shift);
     }
 
     fn observe(&mut self, x: &Fields) {

@@ -22,6 +22,42 @@ pub struct SpectrumSpec {
     pub block_len: Vec<u64>,
     /// How the bins were made, for the file and the summary.
     pub bins_doc: String,
+    /// Renormalised rigidity kappa_R = kT <q^-4>/S per bin (models that declare
+    /// a height self-energy).
+    pub kappa_r: Option<KappaR>,
+}
+
+/// Per bin: kT <q^-4>_bin (kappa_R = this / S, which is kT/(q^4 S) for a
+/// distinct-|q| bin and kappa for any bin of a harmonic sheet), and the
+/// harmonic and one-loop predictions.
+#[derive(Clone, Debug)]
+pub struct KappaR {
+    pub kt_inv_q4: Vec<f64>,
+    pub harmonic: Vec<f64>,
+    pub one_loop: Vec<f64>,
+    pub one_loop_doc: String,
+}
+
+impl KappaR {
+    /// `e_h(m)` the harmonic height energy, `sigma(m)` the one-loop self-energy.
+    pub fn new(
+        bins: &Binning,
+        ms: &ModeSet,
+        kt: f64,
+        e_h: impl Fn(usize) -> f64,
+        sigma: impl Fn(usize) -> f64,
+        one_loop_doc: String,
+    ) -> Self {
+        let kt_inv_q4 = bins.average(|m| kt / ms.q[m].powi(4));
+        let s_h = bins.average(|m| kt / e_h(m));
+        let s_1 = bins.average(|m| kt / (e_h(m) + sigma(m)));
+        KappaR {
+            harmonic: kt_inv_q4.iter().zip(&s_h).map(|(a, s)| a / s).collect(),
+            one_loop: kt_inv_q4.iter().zip(&s_1).map(|(a, s)| a / s).collect(),
+            kt_inv_q4,
+            one_loop_doc,
+        }
+    }
 }
 
 impl SpectrumSpec {
@@ -67,6 +103,7 @@ impl SpectrumSpec {
             theory: th,
             block_len,
             bins_doc,
+            kappa_r: None,
         }
     }
 }
@@ -213,6 +250,33 @@ impl ObserverSpec for SpectrumSpec {
             );
             sec.z.push((name.clone(), z));
         }
+        if let Some(kr) = &self.kappa_r {
+            let (s, err) = (&vals[0], &errs[0]);
+            let k: Vec<f64> = kr.kt_inv_q4.iter().zip(s).map(|(a, s)| a / s).collect();
+            let ke: Vec<f64> = k.iter().zip(s.iter().zip(err)).map(|(k, (s, e))| k * e / s).collect();
+            let z1: Vec<f64> = k
+                .iter()
+                .zip(&ke)
+                .zip(&kr.one_loop)
+                .map(|((k, e), t)| (k - t) / e)
+                .collect();
+            r += &format!(
+                "Renormalised rigidity kappa_R = kT <q^-4>/S (= kT/(q^4 S) per distinct |q|), harmonic kappa_R = kappa; one loop: {}\n",
+                kr.one_loop_doc
+            );
+            r += &format!(
+                "{:>12} {:>12} {:>11} {:>12} {:>12} {:>7}\n",
+                "q", "kappa_R", "err", "harmonic", "one-loop", "z_1loop"
+            );
+            for i in rows_to_show(k.len(), 12) {
+                r += &format!(
+                    "{:>12.5e} {:>12.5e} {:>11.3e} {:>12.5e} {:>12.5e} {:>7.2}\n",
+                    self.bins.q[i], k[i], ke[i], kr.harmonic[i], kr.one_loop[i], z1[i]
+                );
+            }
+            sec.datasets.push(("kappa_R".into(), Data::F64(k)));
+            sec.datasets.push(("kappa_R_err".into(), Data::F64(ke)));
+        }
         if bmin < 30 {
             r += &format!(
                 "  warning: the slowest bins' error bars rest on only {bmin} blocks (20 correlation times each); run longer or more replicas\n"
@@ -234,6 +298,14 @@ impl ObserverSpec for SpectrumSpec {
                 sec.string_attrs
                     .push((format!("{}_doc", ch.name), ch.doc.clone()));
             }
+        }
+        if let Some(kr) = &self.kappa_r {
+            sec.datasets
+                .push(("kappa_R_theory".into(), Data::F64(kr.harmonic.clone())));
+            sec.datasets
+                .push(("kappa_R_one_loop".into(), Data::F64(kr.one_loop.clone())));
+            sec.string_attrs
+                .push(("kappa_R_one_loop_doc".into(), kr.one_loop_doc.clone()));
         }
         sec.string_attrs
             .push(("bins".into(), self.bins_doc.clone()));

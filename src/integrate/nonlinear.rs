@@ -1,0 +1,517 @@
+//! Integrators for models with a nonlinear force (PHYSICS.md §7): the
+//! harmonic part of every 1x1 block exact (the per-q OU maps of
+//! [`AffineMaps::exact`]), the nonlinear force N(x) explicit.
+//!
+//! Convention: dx_q/dt = -Lambda (E x_q + N_q(x)) + xi_q, where N_q is the
+//! transform of the functional derivative of the nonlinear energy V (so for a
+//! complex packed mode N_q = (A/2)(dV/d Re x_q + i dV/d Im x_q), for a real one
+//! N_q = A dV/dx_q), exactly like the harmonic force E x_q.
+//!
+//! * `etd1` (exponential Euler): x' = D x - c1 N(x) + B z, D = e^{-Gamma dt},
+//!   c1 = Lambda (1 - D)/Gamma = (1 - D)/E, B the exact OU noise.
+//! * `etd2` (exponential Runge–Kutta 2, Cox–Matthews, same noise in both
+//!   stages): a = etd1 step; x' = a - c2 (N(a) - N(x)), c2 = Lambda dt phi2(Gamma dt),
+//!   phi2(y) = (e^{-y} - 1 + y)/y^2.
+//! * `heun`: stochastic Heun on the whole drift -Lambda (E x + N), same noise in
+//!   both stages (explicit also in the harmonic part: stable for Gamma dt < 2).
+//! * `mala`: the etd1 step as a proposal, accepted with the Metropolis–Hastings
+//!   ratio of the exact target exp(-(H_harm + V)/kT): unbiased at any dt.
+//! * `hmc`: hybrid Monte Carlo with mass = harmonic stiffness per mode (Fourier
+//!   acceleration: every harmonic frequency is 1), the harmonic flow exact (a
+//!   rotation) and the nonlinear kicks split around it; `hmc_steps` steps of dt.
+//!
+//! A constant extra force on the twin of the response observer is applied as a
+//! shift (see [`Integrator::advance_shifted`]): y = x - x_f follows the free
+//! harmonic dynamics with N evaluated at y + x_f, which is the forced dynamics
+//! exactly, nonlinear force included.
+
+use super::{BlockOps, Fields, Gap, Integrator};
+use crate::grid::ModeSet;
+use crate::noise::Noise;
+use num_complex::Complex64;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+/// A model's nonlinear force: a factory of per-replica workspaces.
+pub trait NonlinearForce: Send + Sync {
+    /// Scratch buffers and FFT plans for one replica (allocated once, reused).
+    fn workspace(&self) -> Box<dyn ForceWork>;
+    /// Lines for `flicker check`.
+    fn describe(&self) -> Vec<String>;
+}
+
+/// A per-replica force evaluator.
+pub trait ForceWork: Send {
+    /// out <- N(x) for every component and packed mode. Returns the nonlinear
+    /// energy V(x) when `energy` is true (else any value).
+    fn eval(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64;
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NlScheme {
+    Etd1,
+    Etd2,
+    Heun,
+    Mala,
+    Hmc { steps: u64 },
+}
+
+impl NlScheme {
+    pub fn name(self) -> &'static str {
+        match self {
+            NlScheme::Etd1 => "etd1",
+            NlScheme::Etd2 => "etd2",
+            NlScheme::Heun => "heun",
+            NlScheme::Mala => "mala",
+            NlScheme::Hmc { .. } => "hmc",
+        }
+    }
+    pub fn monte_carlo(self) -> bool {
+        matches!(self, NlScheme::Mala | NlScheme::Hmc { .. })
+    }
+}
+
+/// Per component (1x1 blocks only), per packed mode.
+struct Coeffs {
+    comp: usize,
+    /// e^{-Gamma dt}
+    d: Vec<f64>,
+    /// Exact OU noise amplitude per real normal (1/sqrt 2 split included).
+    b: Vec<f64>,
+    /// (1 - D)/E
+    c1: Vec<f64>,
+    /// Lambda dt phi2(Gamma dt)
+    c2: Vec<f64>,
+    /// Harmonic energy E(q).
+    e: Vec<f64>,
+    /// Lambda dt (Heun drift factor) and the Heun noise sqrt(2 kT A Lambda dt) * split.
+    lam_dt: Vec<f64>,
+    g: Vec<f64>,
+    /// Equilibrium amplitude per real normal: split * sqrt(A kT / E) (HMC momenta).
+    s_eq: Vec<f64>,
+}
+
+struct Work {
+    force: Box<dyn ForceWork>,
+    n0: Fields,
+    n1: Fields,
+    x0: Fields,
+    xe: Fields,
+    v: Fields,
+    z: Vec<f64>,
+}
+
+pub struct NonlinearIntegrator {
+    scheme: NlScheme,
+    force: Arc<dyn NonlinearForce>,
+    coeffs: Vec<Coeffs>,
+    comps: usize,
+    modes: usize,
+    n_complex: usize,
+    area: f64,
+    kt: f64,
+    dt: f64,
+    pool: Mutex<Vec<Work>>,
+    proposed: AtomicU64,
+    accepted: AtomicU64,
+}
+
+/// phi2(y) = (e^{-y} - 1 + y)/y^2, by its series for small y.
+fn phi2(y: f64) -> f64 {
+    if y < 1e-3 {
+        0.5 - y / 6.0 + y * y / 24.0
+    } else {
+        ((-y).exp_m1() + y) / (y * y)
+    }
+}
+
+/// (1 - e^{-y})/y.
+fn phi1(y: f64) -> f64 {
+    if y < 1e-8 { 1.0 - 0.5 * y } else { -(-y).exp_m1() / y }
+}
+
+impl NonlinearIntegrator {
+    pub fn new(
+        scheme: NlScheme,
+        force: Arc<dyn NonlinearForce>,
+        ops: &[BlockOps],
+        ms: &ModeSet,
+        kt: f64,
+        dt: f64,
+    ) -> Self {
+        let comps = ops.iter().map(|o| o.comps.len()).sum();
+        let coeffs = ops
+            .iter()
+            .map(|op| {
+                assert_eq!(op.energy.dim, 1, "nonlinear integrators take 1x1 blocks");
+                let n = ms.len();
+                let mut c = Coeffs {
+                    comp: op.comps[0],
+                    d: vec![0.0; n],
+                    b: vec![0.0; n],
+                    c1: vec![0.0; n],
+                    c2: vec![0.0; n],
+                    e: vec![0.0; n],
+                    lam_dt: vec![0.0; n],
+                    g: vec![0.0; n],
+                    s_eq: vec![0.0; n],
+                };
+                for m in 0..n {
+                    let split = if ms.is_real(m) {
+                        1.0
+                    } else {
+                        std::f64::consts::FRAC_1_SQRT_2
+                    };
+                    let e = op.energy.data[m];
+                    let lam = op.mobility.data[m];
+                    let y = lam * e * dt;
+                    c.e[m] = e;
+                    c.d[m] = (-y).exp();
+                    c.b[m] = split * (ms.area * kt / e * -(-2.0 * y).exp_m1()).sqrt();
+                    c.c1[m] = lam * dt * phi1(y);
+                    c.c2[m] = lam * dt * phi2(y);
+                    c.lam_dt[m] = lam * dt;
+                    c.g[m] = split * (2.0 * kt * ms.area * lam * dt).sqrt();
+                    c.s_eq[m] = split * (ms.area * kt / e).sqrt();
+                }
+                c
+            })
+            .collect();
+        NonlinearIntegrator {
+            scheme,
+            force,
+            coeffs,
+            comps,
+            modes: ms.len(),
+            n_complex: ms.n_complex,
+            area: ms.area,
+            kt,
+            dt,
+            pool: Mutex::new(Vec::new()),
+            proposed: AtomicU64::new(0),
+            accepted: AtomicU64::new(0),
+        }
+    }
+
+    pub fn scheme(&self) -> NlScheme {
+        self.scheme
+    }
+
+    /// Fraction of accepted Monte Carlo moves so far (NaN before any).
+    pub fn acceptance(&self) -> (u64, u64) {
+        (
+            self.accepted.load(Ordering::Relaxed),
+            self.proposed.load(Ordering::Relaxed),
+        )
+    }
+
+    fn work(&self) -> Work {
+        if let Some(w) = self.pool.lock().unwrap().pop() {
+            return w;
+        }
+        let f = || Fields::zeros(self.comps, self.modes);
+        Work {
+            force: self.force.workspace(),
+            n0: f(),
+            n1: f(),
+            x0: f(),
+            xe: f(),
+            v: f(),
+            z: vec![0.0; self.normals()],
+        }
+    }
+
+    /// Real normals per step: 2 per complex mode, 1 per real mode, per component.
+    fn normals(&self) -> usize {
+        self.comps * (2 * self.n_complex + (self.modes - self.n_complex))
+    }
+
+    /// Harmonic energy (1/2A) sum_q E |x_q|^2 over the full plane.
+    fn harmonic(&self, x: &Fields) -> f64 {
+        let mut s = 0.0;
+        for c in &self.coeffs {
+            let f = &x.c[c.comp];
+            for m in 0..self.modes {
+                let w = if m < self.n_complex { 2.0 } else { 1.0 };
+                s += w * c.e[m] * f[m].norm_sqr();
+            }
+        }
+        s / (2.0 * self.area)
+    }
+
+    /// N at x (+ offset), into `out`.
+    fn eval(
+        force: &mut dyn ForceWork,
+        x: &Fields,
+        offset: Option<&Fields>,
+        xe: &mut Fields,
+        out: &mut Fields,
+        energy: bool,
+    ) -> f64 {
+        match offset {
+            None => force.eval(x, out, energy),
+            Some(o) => {
+                for ((e, a), b) in xe.c.iter_mut().zip(&x.c).zip(&o.c) {
+                    for ((e, a), b) in e.iter_mut().zip(a).zip(b) {
+                        *e = a + b;
+                    }
+                }
+                force.eval(xe, out, energy)
+            }
+        }
+    }
+
+    /// x <- D x - c1 N + B z (the etd1 map with the normals in `z`).
+    fn etd1_map(&self, x: &mut Fields, n: &Fields, z: &[f64]) {
+        let mut k = 0;
+        for c in &self.coeffs {
+            let f = &mut x.c[c.comp];
+            let nf = &n.c[c.comp];
+            for m in 0..self.modes {
+                let (zr, zi) = if m < self.n_complex {
+                    k += 2;
+                    (z[k - 2], z[k - 1])
+                } else {
+                    k += 1;
+                    (z[k - 1], 0.0)
+                };
+                let v = f[m] * c.d[m] - nf[m] * c.c1[m]
+                    + Complex64::new(c.b[m] * zr, c.b[m] * zi);
+                f[m] = if m < self.n_complex {
+                    v
+                } else {
+                    Complex64::new(v.re, 0.0)
+                };
+            }
+        }
+    }
+
+    fn step(&self, x: &mut Fields, w: &mut Work, noise: &mut Noise, offset: Option<&Fields>) {
+        let Work {
+            force,
+            n0,
+            n1,
+            x0,
+            xe,
+            v,
+            z,
+        } = w;
+        let force = force.as_mut();
+        match self.scheme {
+            NlScheme::Etd1 => {
+                Self::eval(force, x, offset, xe, n0, false);
+                noise.fill(z);
+                self.etd1_map(x, n0, z);
+            }
+            NlScheme::Etd2 => {
+                Self::eval(force, x, offset, xe, n0, false);
+                noise.fill(z);
+                self.etd1_map(x, n0, z);
+                Self::eval(force, x, offset, xe, n1, false);
+                for c in &self.coeffs {
+                    let (f, a, b) = (&mut x.c[c.comp], &n0.c[c.comp], &n1.c[c.comp]);
+                    for m in 0..self.modes {
+                        f[m] -= (b[m] - a[m]) * c.c2[m];
+                    }
+                }
+            }
+            NlScheme::Heun => {
+                Self::eval(force, x, offset, xe, n0, false);
+                noise.fill(z);
+                // x0 <- x; x <- predictor
+                let mut k = 0;
+                for c in &self.coeffs {
+                    let (f, f0, nf) = (&mut x.c[c.comp], &mut x0.c[c.comp], &n0.c[c.comp]);
+                    for m in 0..self.modes {
+                        let eta = if m < self.n_complex {
+                            k += 2;
+                            Complex64::new(c.g[m] * z[k - 2], c.g[m] * z[k - 1])
+                        } else {
+                            k += 1;
+                            Complex64::new(c.g[m] * z[k - 1], 0.0)
+                        };
+                        f0[m] = f[m];
+                        let drift = -(f[m] * c.e[m] + nf[m]) * c.lam_dt[m];
+                        f[m] += drift + eta;
+                        // v keeps the stage-one drift for the corrector.
+                        v.c[c.comp][m] = drift;
+                    }
+                }
+                Self::eval(force, x, offset, xe, n1, false);
+                for c in &self.coeffs {
+                    let (f, f0, nf, st) = (
+                        &mut x.c[c.comp],
+                        &x0.c[c.comp],
+                        &n1.c[c.comp],
+                        &v.c[c.comp],
+                    );
+                    for m in 0..self.modes {
+                        let drift1 = -(f[m] * c.e[m] + nf[m]) * c.lam_dt[m];
+                        let drift0 = st[m];
+                        // The predictor is x0 + drift0 + eta: its eta is reused.
+                        let eta = f[m] - f0[m] - drift0;
+                        let mut y = f0[m] + 0.5 * (drift0 + drift1) + eta;
+                        if m >= self.n_complex {
+                            y.im = 0.0;
+                        }
+                        f[m] = y;
+                    }
+                }
+            }
+            NlScheme::Mala => {
+                let u0 = self.harmonic(x) + force.eval(x, n0, true);
+                for (a, b) in x0.c.iter_mut().zip(&x.c) {
+                    a.copy_from_slice(b);
+                }
+                noise.fill(z);
+                let uni = 0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
+                self.etd1_map(x, n0, z);
+                let u1 = self.harmonic(x) + force.eval(x, n1, true);
+                // log q(x'|x) = -|z|^2/2; the reverse move needs
+                // z' = (x - D x' + c1 N(x'))/B.
+                let fwd: f64 = -0.5 * z.iter().map(|v| v * v).sum::<f64>();
+                let mut rev = 0.0;
+                for c in &self.coeffs {
+                    let (f, f0, nf) = (&x.c[c.comp], &x0.c[c.comp], &n1.c[c.comp]);
+                    for m in 0..self.modes {
+                        let r = (f0[m] - f[m] * c.d[m] + nf[m] * c.c1[m]) / c.b[m];
+                        rev -= 0.5
+                            * if m < self.n_complex {
+                                r.norm_sqr()
+                            } else {
+                                r.re * r.re
+                            };
+                    }
+                }
+                let log_a = -(u1 - u0) / self.kt + rev - fwd;
+                self.proposed.fetch_add(1, Ordering::Relaxed);
+                if uni.ln() < log_a {
+                    self.accepted.fetch_add(1, Ordering::Relaxed);
+                } else {
+                    for (a, b) in x.c.iter_mut().zip(&x0.c) {
+                        a.copy_from_slice(b);
+                    }
+                }
+            }
+            NlScheme::Hmc { steps } => {
+                for (a, b) in x0.c.iter_mut().zip(&x.c) {
+                    a.copy_from_slice(b);
+                }
+                // Momenta as velocities v = p/M, drawn from the harmonic equilibrium.
+                noise.fill(z);
+                let uni = 0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
+                let mut k = 0;
+                for c in &self.coeffs {
+                    let f = &mut v.c[c.comp];
+                    for m in 0..self.modes {
+                        f[m] = if m < self.n_complex {
+                            k += 2;
+                            Complex64::new(c.s_eq[m] * z[k - 2], c.s_eq[m] * z[k - 1])
+                        } else {
+                            k += 1;
+                            Complex64::new(c.s_eq[m] * z[k - 1], 0.0)
+                        };
+                    }
+                }
+                let h0 = self.harmonic(x) + self.harmonic(v) + force.eval(x, n0, true);
+                let (s, co) = self.dt.sin_cos();
+                let half = 0.5 * self.dt;
+                let mut vnl = 0.0;
+                for _ in 0..steps {
+                    kick(&self.coeffs, v, n0, half, self.modes);
+                    for c in &self.coeffs {
+                        let (f, g) = (&mut x.c[c.comp], &mut v.c[c.comp]);
+                        for m in 0..self.modes {
+                            let (a, b) = (f[m], g[m]);
+                            f[m] = a * co + b * s;
+                            g[m] = b * co - a * s;
+                        }
+                    }
+                    vnl = force.eval(x, n0, true);
+                    kick(&self.coeffs, v, n0, half, self.modes);
+                }
+                let h1 = self.harmonic(x) + self.harmonic(v) + vnl;
+                let log_a = -(h1 - h0) / self.kt;
+                self.proposed.fetch_add(1, Ordering::Relaxed);
+                if uni.ln() < log_a {
+                    self.accepted.fetch_add(1, Ordering::Relaxed);
+                } else {
+                    for (a, b) in x.c.iter_mut().zip(&x0.c) {
+                        a.copy_from_slice(b);
+                    }
+                }
+            }
+        }
+    }
+
+    fn run(&self, x: &mut Fields, gap: Gap, noise: &mut Noise, offset: Option<&Fields>) {
+        let Gap::Steps(k) = gap else {
+            panic!("nonlinear integrators step every dt: no independent draws");
+        };
+        let mut w = self.work();
+        for _ in 0..k {
+            self.step(x, &mut w, noise, offset);
+        }
+        self.pool.lock().unwrap().push(w);
+    }
+}
+
+/// v <- v - h N/E (a nonlinear kick of HMC in velocity variables: the mass is
+/// the harmonic stiffness, so grad V / M = N / E per mode).
+fn kick(coeffs: &[Coeffs], v: &mut Fields, n: &Fields, h: f64, modes: usize) {
+    for c in coeffs {
+        let (g, nf) = (&mut v.c[c.comp], &n.c[c.comp]);
+        for m in 0..modes {
+            g[m] -= nf[m] * (h / c.e[m]);
+        }
+    }
+}
+
+impl Integrator for NonlinearIntegrator {
+    fn name(&self) -> &'static str {
+        self.scheme.name()
+    }
+    fn advance(&self, x: &mut Fields, gap: Gap, noise: &mut Noise) {
+        self.run(x, gap, noise, None);
+    }
+    fn advance_shifted(&self, x: &mut Fields, gap: Gap, noise: &mut Noise, shift: &Fields) {
+        assert!(
+            !self.scheme.monte_carlo(),
+            "Monte Carlo samplers have no forced dynamics"
+        );
+        for (t, s) in x.c.iter_mut().zip(&shift.c) {
+            t.iter_mut().zip(s).for_each(|(a, b)| *a -= b);
+        }
+        self.run(x, gap, noise, Some(shift));
+        for (t, s) in x.c.iter_mut().zip(&shift.c) {
+            t.iter_mut().zip(s).for_each(|(a, b)| *a += b);
+        }
+    }
+    fn step_factor(&self, rate: f64) -> f64 {
+        match self.scheme {
+            NlScheme::Heun => {
+                let x = rate * self.dt;
+                (1.0 - x + 0.5 * x * x).abs()
+            }
+            // One trajectory of length L dt rotates a harmonic mode by L dt; the
+            // nonlinear coupling keeps the slowest modes correlated beyond that,
+            // so the factor is floored at 1/2 (blocks of >= 15 trajectories).
+            NlScheme::Hmc { steps } => ((steps as f64 * self.dt).cos().abs()).max(0.5),
+            _ => (-rate * self.dt).exp(),
+        }
+    }
+    fn jumps(&self) -> bool {
+        false
+    }
+    fn stats(&self) -> Vec<(String, f64)> {
+        if !self.scheme.monte_carlo() {
+            return vec![];
+        }
+        let (a, p) = self.acceptance();
+        vec![
+            ("accepted".into(), a as f64),
+            ("proposed".into(), p as f64),
+            ("acceptance".into(), a as f64 / p as f64),
+        ]
+    }
+}

@@ -1,0 +1,645 @@
+//! Frey–Nelson tethered (polymerized) membrane in its flat phase (PHYSICS.md §6,
+//! seed 002; derivations in docs/tethered.md).
+//!
+//! Fields: the height h and the in-plane phonons u, stored in Fourier space as
+//! u_L = qhat.u_q and u_T = (zhat x qhat).u_q. Energy
+//!   H = int (kappa/2)(lap h)^2 + (sigma/2)|grad h|^2 + mu u_ij u_ij + (lambda/2) u_kk^2,
+//!   u_ij = (d_i u_j + d_j u_i)/2 + P[d_i h d_j h]/2 - (its mean).
+//! Harmonic part, per mode (three 1x1 blocks):
+//!   E_h = kappa q^4 + sigma q^2, E_L = (2 mu + lambda) q^2, E_T = mu q^2.
+//!
+//! Discretisation of the nonlinear part (Galerkin, 2/3 rule): only the modes of
+//! the disc D = {k : 3|k| < n} (k the integer wave vector) enter it, and the
+//! nonlinear strain is projected onto D. Products of two fields of D have
+//! |k| < 2n/3, which cannot alias back onto D on the n x n grid, so every
+//! product is computed exactly pseudo-spectrally: derivatives in Fourier space,
+//! products in real space, no padding needed. The force is the exact gradient
+//! of this discrete energy (tested against finite differences), so the
+//! dynamics samples exp(-H/kT) of the discrete model exactly as dt -> 0, and
+//! MALA/HMC at any dt.
+//!
+//! Frame: the homogeneous strain (k = 0 of u_ij) relaxes: the box is at zero
+//! external stress (its shape follows the sheet), the ensemble of Fourier
+//! Monte Carlo studies. In the energy this removes the k = 0 component of the
+//! nonlinear strain.
+
+use super::{Block, Channel, Model};
+use crate::grid::ModeSet;
+use crate::integrate::Fields;
+use crate::integrate::nonlinear::{ForceWork, NonlinearForce};
+use crate::kinetics::{Direction, Kinetics};
+use crate::linalg::Mat;
+use crate::scene::Scene;
+use num_complex::Complex64;
+use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
+use rustfft::{Fft, FftPlanner};
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// 2D Young modulus Y = 4 mu (mu + lambda)/(2 mu + lambda).
+pub fn young(mu: f64, lambda: f64) -> f64 {
+    4.0 * mu * (mu + lambda) / (2.0 * mu + lambda)
+}
+
+/// Thermal wave number q_th = sqrt(3 kT Y/(16 pi kappa^2)).
+pub fn q_thermal(kappa: f64, mu: f64, lambda: f64, kt: f64) -> f64 {
+    (3.0 * kt * young(mu, lambda) / (16.0 * PI * kappa * kappa)).sqrt()
+}
+
+/// One-loop renormalised rigidity of the infinite sheet,
+/// kappa_R(q) = kappa + 3 kT Y/(16 pi kappa q^2) (docs/tethered.md).
+pub fn kappa_one_loop(kappa: f64, mu: f64, lambda: f64, kt: f64, q: f64) -> f64 {
+    kappa + 3.0 * kt * young(mu, lambda) / (16.0 * PI * kappa * q * q)
+}
+
+#[derive(Clone, Debug)]
+pub struct Tethered {
+    pub kappa: f64,
+    pub tension: f64,
+    pub mu: f64,
+    pub lambda: f64,
+    pub kt: f64,
+    /// Rouse friction of the phonons, if it differs from the height's.
+    pub friction_inplane: Option<f64>,
+    /// Fourier-accelerated mobility Lambda = 1/E (Monte Carlo samplers, statics).
+    pub accelerated: bool,
+}
+
+impl Tethered {
+    pub fn from_scene(s: &Scene) -> Self {
+        let t = s
+            .membrane
+            .tethered
+            .expect("validated: tethered keys present");
+        Tethered {
+            kappa: s.membrane.kappa,
+            tension: s.membrane.tension,
+            mu: t.mu,
+            lambda: t.lambda,
+            kt: s.membrane.kt,
+            friction_inplane: s.dynamics.friction_inplane,
+            accelerated: s.dynamics.integrator.is_monte_carlo(),
+        }
+    }
+
+    fn e(&self, c: usize, q: f64) -> f64 {
+        let q2 = q * q;
+        match c {
+            0 => self.kappa * q2 * q2 + self.tension * q2,
+            1 => (2.0 * self.mu + self.lambda) * q2,
+            _ => self.mu * q2,
+        }
+    }
+
+    fn lam(&self, c: usize, q: f64, kin: &Kinetics) -> f64 {
+        if self.accelerated {
+            return 1.0 / self.e(c, q);
+        }
+        let inplane = match (self.friction_inplane, *kin) {
+            (Some(f), Kinetics::Rouse { .. }) => Kinetics::Rouse { friction: f },
+            (Some(f), Kinetics::Crossover { viscosity, .. }) => Kinetics::Crossover {
+                friction: f,
+                viscosity,
+            },
+            _ => *kin,
+        };
+        match c {
+            0 => kin.mobility(Direction::Normal, q),
+            1 => inplane.mobility(Direction::Longitudinal, q),
+            _ => inplane.mobility(Direction::Transverse, q),
+        }
+    }
+
+    /// Whether integer wave vector k is in the nonlinear disc of an n-grid: 3|k| < n, k != 0.
+    pub fn in_disc(n: usize, k: (i32, i32)) -> bool {
+        let k2 = (k.0 as i64).pow(2) + (k.1 as i64).pow(2);
+        k2 > 0 && 9 * k2 < (n as i64).pow(2)
+    }
+
+    /// One-loop self-energy Sigma(q) of the discrete model at packed mode index
+    /// k_q (integer wave vector), from first-order perturbation theory in the
+    /// phonon-mediated quartic term (docs/tethered.md):
+    ///   Sigma(q) = (Y kT/A) sum_{k in D, k != q} |q x khat|^4 / E_h(k - q),
+    /// the sum over strain modes k of the disc with k - q in the disc too.
+    /// kappa_R(q) = (E_h(q) + Sigma(q))/q^4 - sigma/q^2.
+    pub fn sigma_one_loop_lattice(&self, ms: &ModeSet, kq: (i32, i32)) -> f64 {
+        let n = ms.n;
+        if !Self::in_disc(n, kq) {
+            return 0.0;
+        }
+        let dq = 2.0 * PI / ms.length;
+        let (qx, qy) = (kq.0 as f64 * dq, kq.1 as f64 * dq);
+        let r = (n as i32) / 3 + 1;
+        let y = young(self.mu, self.lambda);
+        let mut s = 0.0;
+        for ky in -r..=r {
+            for kx in -r..=r {
+                let p = (kx - kq.0, ky - kq.1);
+                if !Self::in_disc(n, (kx, ky)) || !Self::in_disc(n, p) {
+                    continue;
+                }
+                let (kxf, kyf) = (kx as f64 * dq, ky as f64 * dq);
+                let k2 = kxf * kxf + kyf * kyf;
+                let cross2 = (qx * kyf - qy * kxf).powi(2) / k2;
+                let pq = ((p.0 as f64).powi(2) + (p.1 as f64).powi(2)).sqrt() * dq;
+                s += cross2 * cross2 / self.e(0, pq);
+            }
+        }
+        y * self.kt * s / ms.area
+    }
+}
+
+impl Model for Tethered {
+    fn name(&self) -> &'static str {
+        "tethered"
+    }
+    fn components(&self) -> &[&'static str] {
+        &["h", "u_L", "u_T"]
+    }
+    fn blocks(&self) -> Vec<Block> {
+        (0..3).map(|c| Block { components: vec![c] }).collect()
+    }
+    fn kt(&self) -> f64 {
+        self.kt
+    }
+    fn energy(&self, b: usize, qx: f64, qy: f64) -> Mat {
+        Mat::scalar(self.e(b, qx.hypot(qy)))
+    }
+    fn mobility(&self, b: usize, qx: f64, qy: f64, kin: &Kinetics) -> Mat {
+        Mat::scalar(self.lam(b, qx.hypot(qy), kin))
+    }
+    /// Harmonic closed forms: kT/(kappa q^4 + sigma q^2), kT/((2 mu + lambda) q^2), kT/(mu q^2).
+    fn spectrum_theory(&self, c: usize, q: f64) -> f64 {
+        let q2 = q * q;
+        match c {
+            0 => self.kt / (self.kappa * q2 * q2 + self.tension * q2),
+            1 => self.kt / ((2.0 * self.mu + self.lambda) * q2),
+            _ => self.kt / (self.mu * q2),
+        }
+    }
+    fn spectra(&self) -> Vec<Channel> {
+        vec![
+            Channel::single("S", 0),
+            Channel {
+                name: "phonon_L".into(),
+                pairs: vec![(1, 1)],
+                doc: "<|u_L|^2>/A, longitudinal phonon u_L = qhat.u_q; harmonic theory kT/((2 mu + lambda) q^2)".into(),
+            },
+            Channel {
+                name: "phonon_T".into(),
+                pairs: vec![(2, 2)],
+                doc: "<|u_T|^2>/A, transverse phonon u_T = (zhat x qhat).u_q; harmonic theory kT/(mu q^2)".into(),
+            },
+        ]
+    }
+    fn rates_theory(&self, b: usize, q: f64, kin: &Kinetics) -> Vec<f64> {
+        // Harmonic rates; the nonlinear coupling renormalises them.
+        vec![self.lam(b, q, kin) * self.e(b, q)]
+    }
+    fn correlation_theory(&self, a: usize, _b: usize, q: f64, t: f64, kin: &Kinetics) -> f64 {
+        self.spectrum_theory(a, q) * (-self.rates_theory(a, q, kin)[0] * t).exp()
+    }
+    /// Lattice sum of the discrete model up to n = 96 (exact at one loop),
+    /// the continuum 3 kT Y q^2/(16 pi kappa) beyond; zero outside the disc.
+    fn height_self_energy(&self, ms: &ModeSet, m: usize) -> Option<f64> {
+        if !Self::in_disc(ms.n, ms.k[m]) {
+            return Some(0.0);
+        }
+        if ms.n <= 96 {
+            Some(self.sigma_one_loop_lattice(ms, ms.k[m]))
+        } else {
+            let q = ms.q[m];
+            Some(3.0 * self.kt * young(self.mu, self.lambda) * q * q / (16.0 * PI * self.kappa))
+        }
+    }
+    fn nonlinear(&self, ms: &ModeSet) -> Option<Arc<dyn NonlinearForce>> {
+        Some(Arc::new(TetheredForce::new(self.mu, self.lambda, ms)))
+    }
+    fn describe(&self) -> Vec<String> {
+        let y = young(self.mu, self.lambda);
+        vec![
+            format!(
+                "tethered (Frey–Nelson): kappa = {:.4e}, sigma = {:.4e}, mu = {:.4e}, lambda = {:.4e}, kT = {:.4e}; Young modulus Y = 4 mu (mu + lambda)/(2 mu + lambda) = {y:.4e}",
+                self.kappa, self.tension, self.mu, self.lambda, self.kt
+            ),
+            format!(
+                "thermal wave number q_th = sqrt(3 kT Y/(16 pi kappa^2)) = {:.4e} (anomalous elasticity for q << q_th; one loop kappa_R = kappa + 3 kT Y/(16 pi kappa q^2) for q >> q_th)",
+                q_thermal(self.kappa, self.mu, self.lambda, self.kt)
+            ),
+            "fields h, u_L, u_T all evolved (phonons explicit, not integrated out); zero-stress frame (the homogeneous strain relaxes)".into(),
+            if self.accelerated {
+                "mobility: Fourier-accelerated Lambda = 1/E_harmonic(q) for every field (statics only: every harmonic rate is 1, dt in those units)".into()
+            } else {
+                "mobility: the scene's kinetics (h normal, u_L longitudinal, u_T transverse)".into()
+            },
+        ]
+    }
+}
+
+/// A packed mode of the nonlinear disc.
+#[derive(Clone, Copy, Debug)]
+struct DiscMode {
+    m: usize,
+    /// Index in the column-major half plane (col j = kx, row i = ky mod n).
+    idx: usize,
+    /// Index of -q on column kx = 0 (its conjugate is stored there too).
+    conj: Option<usize>,
+    qx: f64,
+    qy: f64,
+    /// Unit vector qhat.
+    cx: f64,
+    cy: f64,
+}
+
+/// The tethered model's nonlinear force on an n x n grid.
+pub struct TetheredForce {
+    n: usize,
+    mu: f64,
+    lambda: f64,
+    area: f64,
+    cell: f64,
+    modes: usize,
+    disc: Vec<DiscMode>,
+    row_fwd: Arc<dyn RealToComplex<f64>>,
+    row_inv: Arc<dyn ComplexToReal<f64>>,
+    col_fwd: Arc<dyn Fft<f64>>,
+    col_inv: Arc<dyn Fft<f64>>,
+}
+
+impl TetheredForce {
+    pub fn new(mu: f64, lambda: f64, ms: &ModeSet) -> Self {
+        let n = ms.n;
+        let disc = (0..ms.len())
+            .filter(|&m| Tethered::in_disc(n, ms.k[m]))
+            .map(|m| {
+                let (i, j) = ms.rfft_index[m];
+                let conj = (j == 0 && i != 0).then(|| (n - i) % n);
+                let q = ms.q[m];
+                DiscMode {
+                    m,
+                    idx: j * n + i,
+                    conj,
+                    qx: ms.qx[m],
+                    qy: ms.qy[m],
+                    cx: ms.qx[m] / q,
+                    cy: ms.qy[m] / q,
+                }
+            })
+            .collect();
+        let mut rp = RealFftPlanner::<f64>::new();
+        let mut cp = FftPlanner::new();
+        TetheredForce {
+            n,
+            mu,
+            lambda,
+            area: ms.area,
+            cell: ms.area / (n * n) as f64,
+            modes: ms.len(),
+            disc,
+            row_fwd: rp.plan_fft_forward(n),
+            row_inv: rp.plan_fft_inverse(n),
+            col_fwd: cp.plan_fft_forward(n),
+            col_inv: cp.plan_fft_inverse(n),
+        }
+    }
+
+    /// Packed modes that carry the nonlinear coupling.
+    pub fn disc_modes(&self) -> usize {
+        self.disc.len()
+    }
+}
+
+impl NonlinearForce for TetheredForce {
+    fn workspace(&self) -> Box<dyn ForceWork> {
+        let n = self.n;
+        let half = n * (n / 2 + 1);
+        let z = Complex64::new(0.0, 0.0);
+        let scratch = self
+            .col_fwd
+            .get_inplace_scratch_len()
+            .max(self.col_inv.get_inplace_scratch_len());
+        let rscratch = self
+            .row_fwd
+            .get_scratch_len()
+            .max(self.row_inv.get_scratch_len());
+        Box::new(TetheredWork {
+            f: TetheredForce {
+                n,
+                mu: self.mu,
+                lambda: self.lambda,
+                area: self.area,
+                cell: self.cell,
+                modes: self.modes,
+                disc: self.disc.clone(),
+                row_fwd: self.row_fwd.clone(),
+                row_inv: self.row_inv.clone(),
+                col_fwd: self.col_fwd.clone(),
+                col_inv: self.col_inv.clone(),
+            },
+            spec: std::array::from_fn(|_| vec![z; half]),
+            real: std::array::from_fn(|_| vec![0.0; n * n]),
+            row_c: vec![z; n / 2 + 1],
+            row_r: vec![0.0; n],
+            scratch: vec![z; scratch],
+            rscratch: vec![z; rscratch],
+        })
+    }
+    fn describe(&self) -> Vec<String> {
+        vec![format!(
+            "nonlinear force pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 FFTs of {n}x{n} per force evaluation",
+            self.disc.len(),
+            n = self.n
+        )]
+    }
+}
+
+struct TetheredWork {
+    f: TetheredForce,
+    /// Half-plane spectra (column-major): 0 h_x, 1 h_y, 2..5 A_xx, A_yy, A_xy,
+    /// 5..8 the stress sigma_xx, sigma_yy, sigma_xy of the disc.
+    spec: [Vec<Complex64>; 8],
+    /// Real-space grids, row-major [y][x]: 0 h_x, 1 h_y, 2..5 A then sigma.
+    real: [Vec<f64>; 5],
+    row_c: Vec<Complex64>,
+    row_r: Vec<f64>,
+    scratch: Vec<Complex64>,
+    rscratch: Vec<Complex64>,
+}
+
+#[inline]
+fn i_times(q: f64, z: Complex64) -> Complex64 {
+    Complex64::new(-q * z.im, q * z.re)
+}
+
+impl TetheredWork {
+    /// real[r] = (1/A) sum_q x_q e^{iqr} from spec[k] (which is destroyed).
+    fn inverse(&mut self, k: usize, r: usize) {
+        let n = self.f.n;
+        let h = n / 2;
+        let spec = &mut self.spec[k];
+        for j in 0..=h {
+            self.f
+                .col_inv
+                .process_with_scratch(&mut spec[j * n..(j + 1) * n], &mut self.scratch);
+        }
+        let norm = 1.0 / self.f.area;
+        let out = &mut self.real[r];
+        for i in 0..n {
+            for j in 0..=h {
+                self.row_c[j] = spec[j * n + i];
+            }
+            self.row_c[0].im = 0.0;
+            self.row_c[h].im = 0.0;
+            self.f
+                .row_inv
+                .process_with_scratch(&mut self.row_c, &mut self.row_r, &mut self.rscratch)
+                .expect("buffer lengths fixed at construction");
+            for (o, v) in out[i * n..(i + 1) * n].iter_mut().zip(&self.row_r) {
+                *o = v * norm;
+            }
+        }
+    }
+
+    /// spec[k] = a^2 sum_r x(r) e^{-iqr} from real[r].
+    fn forward(&mut self, r: usize, k: usize) {
+        let n = self.f.n;
+        let h = n / 2;
+        let spec = &mut self.spec[k];
+        let inp = &self.real[r];
+        for i in 0..n {
+            self.row_r.copy_from_slice(&inp[i * n..(i + 1) * n]);
+            self.f
+                .row_fwd
+                .process_with_scratch(&mut self.row_r, &mut self.row_c, &mut self.rscratch)
+                .expect("buffer lengths fixed at construction");
+            for j in 0..=h {
+                spec[j * n + i] = self.row_c[j] * self.f.cell;
+            }
+        }
+        for j in 0..=h {
+            self.f
+                .col_fwd
+                .process_with_scratch(&mut spec[j * n..(j + 1) * n], &mut self.scratch);
+        }
+    }
+}
+
+fn put(spec: &mut [Complex64], d: &DiscMode, z: Complex64) {
+    spec[d.idx] = z;
+    if let Some(c) = d.conj {
+        spec[c] = z.conj();
+    }
+}
+
+impl ForceWork for TetheredWork {
+    fn eval(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
+        let (mu, lam) = (self.f.mu, self.f.lambda);
+        let zero = Complex64::new(0.0, 0.0);
+        for o in out.c.iter_mut() {
+            o.iter_mut().for_each(|z| *z = zero);
+        }
+        for k in [0, 1, 5, 6, 7] {
+            self.spec[k].iter_mut().for_each(|z| *z = zero);
+        }
+        // 1. Height gradient of the disc modes -> real space (2 inverse FFTs).
+        for d in &self.f.disc {
+            let h = x.c[0][d.m];
+            put(&mut self.spec[0], d, i_times(d.qx, h));
+            put(&mut self.spec[1], d, i_times(d.qy, h));
+        }
+        self.inverse(0, 0);
+        self.inverse(1, 1);
+        // 2. A_ij = d_i h d_j h / 2 -> Fourier (3 forward); its disc modes are S_ij.
+        {
+            let [hx, hy, axx, ayy, axy] = &mut self.real;
+            for ((((gx, gy), a), b), c) in hx
+                .iter()
+                .zip(hy.iter())
+                .zip(axx.iter_mut())
+                .zip(ayy.iter_mut())
+                .zip(axy.iter_mut())
+            {
+                *a = 0.5 * gx * gx;
+                *b = 0.5 * gy * gy;
+                *c = 0.5 * gx * gy;
+            }
+        }
+        self.forward(2, 2);
+        self.forward(3, 3);
+        self.forward(4, 4);
+        // 3. Per disc mode: linear strain e_ij, stress, phonon force, energy.
+        let mut en = 0.0;
+        let re = |a: Complex64, b: Complex64| a.re * b.re + a.im * b.im;
+        for d in &self.f.disc {
+            let (ul, ut) = (x.c[1][d.m], x.c[2][d.m]);
+            let ux = ul * d.cx - ut * d.cy;
+            let uy = ul * d.cy + ut * d.cx;
+            let exx = i_times(d.qx, ux);
+            let eyy = i_times(d.qy, uy);
+            let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
+            let (sxx, syy, sxy) = (self.spec[2][d.idx], self.spec[3][d.idx], self.spec[4][d.idx]);
+            let strs = sxx + syy;
+            // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
+            let txx = 2.0 * mu * sxx + lam * strs;
+            let tyy = 2.0 * mu * syy + lam * strs;
+            let txy = 2.0 * mu * sxy;
+            let fx = -i_times(d.qx, txx) - i_times(d.qy, txy);
+            let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
+            out.c[1][d.m] = fx * d.cx + fy * d.cy;
+            out.c[2][d.m] = -fx * d.cy + fy * d.cx;
+            // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
+            let tr = exx + eyy + strs;
+            put(&mut self.spec[5], d, 2.0 * mu * (exx + sxx) + lam * tr);
+            put(&mut self.spec[6], d, 2.0 * mu * (eyy + syy) + lam * tr);
+            put(&mut self.spec[7], d, 2.0 * mu * (exy + sxy));
+            if energy {
+                // (1/A) sum over the full plane; each packed disc mode is q and -q.
+                let tre = exx + eyy;
+                en += 2.0
+                    * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
+                        + lam * re(tre, strs)
+                        + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
+                        + 0.5 * lam * strs.norm_sqr());
+            }
+        }
+        // 4. V_j = sigma_ij d_i h in real space (3 inverse, 2 forward); F_h = -i q_j V_j.
+        self.inverse(5, 2);
+        self.inverse(6, 3);
+        self.inverse(7, 4);
+        {
+            let [hx, hy, sxx, syy, sxy] = &mut self.real;
+            for ((((gx, gy), a), b), c) in hx
+                .iter_mut()
+                .zip(hy.iter_mut())
+                .zip(sxx.iter())
+                .zip(syy.iter())
+                .zip(sxy.iter())
+            {
+                let vx = a * *gx + c * *gy;
+                let vy = c * *gx + b * *gy;
+                *gx = vx;
+                *gy = vy;
+            }
+        }
+        self.forward(0, 0);
+        self.forward(1, 1);
+        for d in &self.f.disc {
+            let (vx, vy) = (self.spec[0][d.idx], self.spec[1][d.idx]);
+            out.c[0][d.m] = -i_times(d.qx, vx) - i_times(d.qy, vy);
+        }
+        en / self.f.area
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::noise::Noise;
+
+    fn random_fields(ms: &ModeSet, seed: u64, scale: [f64; 3]) -> Fields {
+        let mut z = Noise::for_replica(seed, 0);
+        let mut x = Fields::zeros(3, ms.len());
+        for (c, f) in x.c.iter_mut().enumerate() {
+            for (m, v) in f.iter_mut().enumerate() {
+                let s = scale[c] / (1.0 + ms.q[m] * ms.q[m]);
+                *v = Complex64::new(
+                    s * z.normal(),
+                    if ms.is_real(m) { 0.0 } else { s * z.normal() },
+                );
+            }
+        }
+        x
+    }
+
+    /// dV = sum (2/A) Re(N conj(dx)) over complex packed modes (+ (1/A) N dx for
+    /// real ones): the force is the exact gradient of the discrete energy.
+    #[test]
+    fn force_is_the_gradient_of_the_energy() {
+        for (n, l) in [(12usize, 7.0), (16, 10.0)] {
+            let ms = ModeSet::new(n, l);
+            let f = TetheredForce::new(1.3, 0.7, &ms);
+            let mut w = f.workspace();
+            let x = random_fields(&ms, 5, [3.0, 0.4, 0.3]);
+            let dx = random_fields(&ms, 6, [1.0, 0.2, 0.2]);
+            let mut nf = Fields::zeros(3, ms.len());
+            let mut scratch = Fields::zeros(3, ms.len());
+            w.eval(&x, &mut nf, true);
+            let mut predicted = 0.0;
+            for c in 0..3 {
+                for m in 0..ms.len() {
+                    let wgt = if ms.is_real(m) { 1.0 } else { 2.0 };
+                    let (a, b) = (nf.c[c][m], dx.c[c][m]);
+                    predicted += wgt / ms.area * (a.re * b.re + a.im * b.im);
+                }
+            }
+            let at = |eps: f64, w: &mut Box<dyn ForceWork>, s: &mut Fields| {
+                let mut y = x.clone();
+                for c in 0..3 {
+                    for m in 0..ms.len() {
+                        y.c[c][m] += dx.c[c][m] * eps;
+                    }
+                }
+                w.eval(&y, s, true)
+            };
+            let h = 1e-4;
+            // Fourth-order central difference.
+            let fd = (-at(2.0 * h, &mut w, &mut scratch) + 8.0 * at(h, &mut w, &mut scratch)
+                - 8.0 * at(-h, &mut w, &mut scratch)
+                + at(-2.0 * h, &mut w, &mut scratch))
+                / (12.0 * h);
+            assert!(
+                (fd - predicted).abs() < 1e-7 * predicted.abs().max(1e-3),
+                "n = {n}: finite difference {fd} vs force {predicted}"
+            );
+            assert!(predicted.abs() > 1e-6, "the test direction must see the coupling");
+        }
+    }
+
+    /// V is quartic in h without phonons and zero without height.
+    #[test]
+    fn energy_is_quartic_and_vanishes_for_flat_sheets() {
+        let ms = ModeSet::new(12, 7.0);
+        let f = TetheredForce::new(1.0, 0.5, &ms);
+        let mut w = f.workspace();
+        let x = random_fields(&ms, 9, [2.0, 0.0, 0.0]);
+        let mut out = Fields::zeros(3, ms.len());
+        let e1 = w.eval(&x, &mut out, true);
+        let mut x2 = x.clone();
+        x2.c[0].iter_mut().for_each(|z| *z *= 2.0);
+        let e2 = w.eval(&x2, &mut out, true);
+        // No phonons: V = quartic in h.
+        assert!((e2 / e1 - 16.0).abs() < 1e-9, "{e1} {e2}");
+        // No height: V = 0 and no force.
+        let u = random_fields(&ms, 10, [0.0, 1.0, 1.0]);
+        let e0 = w.eval(&u, &mut out, true);
+        assert!(e0.abs() < 1e-14);
+        assert!(out.c.iter().flatten().all(|z| z.norm() < 1e-14));
+    }
+
+    /// The lattice one-loop sum tends to the continuum 3 kT Y q^2/(16 pi kappa)
+    /// for 1/L << q << the disc radius (corrections ~ (q/q_disc)^2 and lattice
+    /// discreteness at small q index).
+    #[test]
+    fn one_loop_lattice_sum_tends_to_the_continuum() {
+        let t = Tethered {
+            kappa: 2.0,
+            tension: 0.0,
+            mu: 1.0,
+            lambda: 0.5,
+            kt: 1.0,
+            friction_inplane: None,
+            accelerated: false,
+        };
+        let ms = ModeSet::new(192, 100.0);
+        for k in [(6, 0), (5, 4), (8, 3)] {
+            let lat = t.sigma_one_loop_lattice(&ms, k);
+            let dq = 2.0 * PI / ms.length;
+            let q2 = ((k.0 * k.0 + k.1 * k.1) as f64) * dq * dq;
+            let cont = 3.0 * young(1.0, 0.5) * q2 / (16.0 * PI * 2.0);
+            assert!(
+                (lat / cont - 1.0).abs() < 0.05,
+                "k = {k:?}: lattice {lat} vs continuum {cont}"
+            );
+        }
+    }
+}
