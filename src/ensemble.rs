@@ -170,8 +170,7 @@ pub fn run_with(
             return Ok(None);
         }
     }
-    let (merged, mut sections) = reduce(plan, &pools);
-    sampler_section(plan, &mut sections);
+    let (merged, sections) = reduce(plan, &pools);
     let n = range.end - range.start;
     Ok(Some(Outcome {
         series: merged,
@@ -217,26 +216,6 @@ fn decode<'p>(plan: &'p Plan, body: &[u8], pools: &mut [Pool]) -> Result<Vec<Rep
         ));
     }
     Ok(active)
-}
-
-/// Monte Carlo acceptance counters of the integrator (summed over this run's
-/// replicas), as a `/sampler` section.
-fn sampler_section(plan: &Plan, sections: &mut Vec<Section>) {
-    let stats = plan.integrator.stats();
-    if stats.is_empty() {
-        return;
-    }
-    let mut sec = Section::new("sampler");
-    let get = |k: &str| stats.iter().find(|(n, _)| n == k).map(|(_, v)| *v);
-    sec.report = format!(
-        "Sampler {}: {} of {} moves accepted (acceptance rate {:.4})\n",
-        plan.integrator.name(),
-        get("accepted").unwrap_or(0.0),
-        get("proposed").unwrap_or(0.0),
-        get("acceptance").unwrap_or(f64::NAN)
-    );
-    sec.attrs = stats;
-    sections.push(sec);
 }
 
 /// Merged series and reduced sections of pools (one per observer).
@@ -315,7 +294,12 @@ impl<'p> Replica<'p> {
             for a in self.accs.iter_mut() {
                 a.before_advance(plan.integrator.as_ref(), gap, &self.noise);
             }
-            plan.integrator.advance(&mut self.x, gap, &mut self.noise);
+            let (acc, prop) = plan
+                .integrator
+                .advance_counted(&mut self.x, gap, &mut self.noise);
+            for a in self.accs.iter_mut() {
+                a.after_advance(acc, prop);
+            }
             check_finite(plan, &self.x, self.index, t, "run")?;
             if let Some(sl) = &plan.slaved {
                 sl.apply(&mut self.x, &mut self.noise);

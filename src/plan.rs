@@ -216,25 +216,25 @@ impl Plan {
             _ => None,
         };
         let integrator: Box<dyn Integrator> = match (nl_scheme, &nonlinear) {
-            (Some(sch), Some(f)) => Box::new(NonlinearIntegrator::new(
-                sch,
-                f.clone(),
-                &ops,
-                &ms,
-                kt,
-                dt,
-            )),
+            (Some(sch), Some(f)) => {
+                Box::new(NonlinearIntegrator::new(sch, f.clone(), &ops, &ms, kt, dt))
+            }
             (Some(sch), None) => {
-                unreachable!("scene validation allows {} only for nonlinear models", sch.name())
+                unreachable!(
+                    "scene validation allows {} only for nonlinear models",
+                    sch.name()
+                )
             }
             (None, Some(_)) => unreachable!("scene validation allows only nonlinear schemes here"),
             (None, None) => match kind {
-            IntegratorKind::Exact => Box::new(Exact::new(ops.clone(), ms.clone(), kt, dt, &gaps)),
-            IntegratorKind::EulerMaruyama => {
-                Box::new(Explicit::new(Scheme::EulerMaruyama, &ops, &ms, kt, dt))
-            }
-            IntegratorKind::Heun => Box::new(Explicit::new(Scheme::Heun, &ops, &ms, kt, dt)),
-            _ => unreachable!("nonlinear schemes handled above"),
+                IntegratorKind::Exact => {
+                    Box::new(Exact::new(ops.clone(), ms.clone(), kt, dt, &gaps))
+                }
+                IntegratorKind::EulerMaruyama => {
+                    Box::new(Explicit::new(Scheme::EulerMaruyama, &ops, &ms, kt, dt))
+                }
+                IntegratorKind::Heun => Box::new(Explicit::new(Scheme::Heun, &ops, &ms, kt, dt)),
+                _ => unreachable!("nonlinear schemes handled above"),
             },
         };
         let equilibrium = AffineMaps::exact(&ops, &ms, kt, f64::INFINITY);
@@ -446,6 +446,19 @@ impl Plan {
                 n_obs,
                 ms.area,
             )));
+        }
+        if kind.is_monte_carlo() {
+            // Acceptance on the spectrum's cadence (the only static observer).
+            let every = scene
+                .observe
+                .spectrum
+                .as_ref()
+                .map_or(scene.run.steps.max(1), |sp| sp.every);
+            observers.push(Box::new(crate::observe::sampler::SamplerSpec {
+                every,
+                sampler: kind.name(),
+                steps_per_move: scene.dynamics.hmc_steps.max(1),
+            }));
         }
         let slaved = SlavedDraw::new(&model.slaved(), &ms);
         let mut inv_var = vec![Vec::new(); model.components().len()];

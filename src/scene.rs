@@ -1254,7 +1254,10 @@ fn read_tethered(r: &Reader, model: ModelKind) -> Result<Option<TetheredSpec>> {
         return Err(r.bad(
             "membrane.lame_lambda",
             v,
-            &format!("> -membrane.lame_mu = {:e} (a stable sheet has bulk modulus mu + lambda > 0)", -mu),
+            &format!(
+                "> -membrane.lame_mu = {:e} (a stable sheet has bulk modulus mu + lambda > 0)",
+                -mu
+            ),
         ));
     }
     Ok(Some(TetheredSpec { mu, lambda }))

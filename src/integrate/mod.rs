@@ -229,9 +229,11 @@ pub trait Integrator: Send + Sync {
             t.iter_mut().zip(s).for_each(|(a, b)| *a += b);
         }
     }
-    /// Counters a run reports (Monte Carlo acceptance), summed over replicas.
-    fn stats(&self) -> Vec<(String, f64)> {
-        vec![]
+    /// `advance`, returning the Monte Carlo moves (accepted, proposed) it made:
+    /// the counts belong to the replica, not to the shared integrator.
+    fn advance_counted(&self, x: &mut Fields, gap: Gap, noise: &mut Noise) -> (u64, u64) {
+        self.advance(x, gap, noise);
+        (0, 0)
     }
 }
 

@@ -29,7 +29,6 @@ use super::{BlockOps, Fields, Gap, Integrator};
 use crate::grid::ModeSet;
 use crate::noise::Noise;
 use num_complex::Complex64;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// A model's nonlinear force: a factory of per-replica workspaces.
@@ -112,8 +111,6 @@ pub struct NonlinearIntegrator {
     kt: f64,
     dt: f64,
     pool: Mutex<Vec<Work>>,
-    proposed: AtomicU64,
-    accepted: AtomicU64,
 }
 
 /// phi2(y) = (e^{-y} - 1 + y)/y^2, by its series for small y.
@@ -127,7 +124,11 @@ fn phi2(y: f64) -> f64 {
 
 /// (1 - e^{-y})/y.
 fn phi1(y: f64) -> f64 {
-    if y < 1e-8 { 1.0 - 0.5 * y } else { -(-y).exp_m1() / y }
+    if y < 1e-8 {
+        1.0 - 0.5 * y
+    } else {
+        -(-y).exp_m1() / y
+    }
 }
 
 impl NonlinearIntegrator {
@@ -188,21 +189,11 @@ impl NonlinearIntegrator {
             kt,
             dt,
             pool: Mutex::new(Vec::new()),
-            proposed: AtomicU64::new(0),
-            accepted: AtomicU64::new(0),
         }
     }
 
     pub fn scheme(&self) -> NlScheme {
         self.scheme
-    }
-
-    /// Fraction of accepted Monte Carlo moves so far (NaN before any).
-    pub fn acceptance(&self) -> (u64, u64) {
-        (
-            self.accepted.load(Ordering::Relaxed),
-            self.proposed.load(Ordering::Relaxed),
-        )
     }
 
     fn work(&self) -> Work {
@@ -275,8 +266,7 @@ impl NonlinearIntegrator {
                     k += 1;
                     (z[k - 1], 0.0)
                 };
-                let v = f[m] * c.d[m] - nf[m] * c.c1[m]
-                    + Complex64::new(c.b[m] * zr, c.b[m] * zi);
+                let v = f[m] * c.d[m] - nf[m] * c.c1[m] + Complex64::new(c.b[m] * zr, c.b[m] * zi);
                 f[m] = if m < self.n_complex {
                     v
                 } else {
@@ -286,7 +276,14 @@ impl NonlinearIntegrator {
         }
     }
 
-    fn step(&self, x: &mut Fields, w: &mut Work, noise: &mut Noise, offset: Option<&Fields>) {
+    /// One step; true when a Monte Carlo move was accepted (always for a dynamics).
+    fn step(
+        &self,
+        x: &mut Fields,
+        w: &mut Work,
+        noise: &mut Noise,
+        offset: Option<&Fields>,
+    ) -> bool {
         let Work {
             force,
             n0,
@@ -339,12 +336,8 @@ impl NonlinearIntegrator {
                 }
                 Self::eval(force, x, offset, xe, n1, false);
                 for c in &self.coeffs {
-                    let (f, f0, nf, st) = (
-                        &mut x.c[c.comp],
-                        &x0.c[c.comp],
-                        &n1.c[c.comp],
-                        &v.c[c.comp],
-                    );
+                    let (f, f0, nf, st) =
+                        (&mut x.c[c.comp], &x0.c[c.comp], &n1.c[c.comp], &v.c[c.comp]);
                     for m in 0..self.modes {
                         let drift1 = -(f[m] * c.e[m] + nf[m]) * c.lam_dt[m];
                         let drift0 = st[m];
@@ -364,7 +357,8 @@ impl NonlinearIntegrator {
                     a.copy_from_slice(b);
                 }
                 noise.fill(z);
-                let uni = 0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
+                let uni =
+                    0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
                 self.etd1_map(x, n0, z);
                 let u1 = self.harmonic(x) + force.eval(x, n1, true);
                 // log q(x'|x) = -|z|^2/2; the reverse move needs
@@ -384,14 +378,13 @@ impl NonlinearIntegrator {
                     }
                 }
                 let log_a = -(u1 - u0) / self.kt + rev - fwd;
-                self.proposed.fetch_add(1, Ordering::Relaxed);
-                if uni.ln() < log_a {
-                    self.accepted.fetch_add(1, Ordering::Relaxed);
-                } else {
+                let accept = uni.ln() < log_a;
+                if !accept {
                     for (a, b) in x.c.iter_mut().zip(&x0.c) {
                         a.copy_from_slice(b);
                     }
                 }
+                return accept;
             }
             NlScheme::Hmc { steps } => {
                 for (a, b) in x0.c.iter_mut().zip(&x.c) {
@@ -399,7 +392,8 @@ impl NonlinearIntegrator {
                 }
                 // Momenta as velocities v = p/M, drawn from the harmonic equilibrium.
                 noise.fill(z);
-                let uni = 0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
+                let uni =
+                    0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
                 let mut k = 0;
                 for c in &self.coeffs {
                     let f = &mut v.c[c.comp];
@@ -432,27 +426,30 @@ impl NonlinearIntegrator {
                 }
                 let h1 = self.harmonic(x) + self.harmonic(v) + vnl;
                 let log_a = -(h1 - h0) / self.kt;
-                self.proposed.fetch_add(1, Ordering::Relaxed);
-                if uni.ln() < log_a {
-                    self.accepted.fetch_add(1, Ordering::Relaxed);
-                } else {
+                let accept = uni.ln() < log_a;
+                if !accept {
                     for (a, b) in x.c.iter_mut().zip(&x0.c) {
                         a.copy_from_slice(b);
                     }
                 }
+                return accept;
             }
         }
+        true
     }
 
-    fn run(&self, x: &mut Fields, gap: Gap, noise: &mut Noise, offset: Option<&Fields>) {
+    /// `k` steps; returns the accepted moves.
+    fn run(&self, x: &mut Fields, gap: Gap, noise: &mut Noise, offset: Option<&Fields>) -> u64 {
         let Gap::Steps(k) = gap else {
             panic!("nonlinear integrators step every dt: no independent draws");
         };
         let mut w = self.work();
+        let mut accepted = 0;
         for _ in 0..k {
-            self.step(x, &mut w, noise, offset);
+            accepted += u64::from(self.step(x, &mut w, noise, offset));
         }
         self.pool.lock().unwrap().push(w);
+        accepted
     }
 }
 
@@ -473,6 +470,13 @@ impl Integrator for NonlinearIntegrator {
     }
     fn advance(&self, x: &mut Fields, gap: Gap, noise: &mut Noise) {
         self.run(x, gap, noise, None);
+    }
+    fn advance_counted(&self, x: &mut Fields, gap: Gap, noise: &mut Noise) -> (u64, u64) {
+        let accepted = self.run(x, gap, noise, None);
+        match (self.scheme.monte_carlo(), gap) {
+            (true, Gap::Steps(k)) => (accepted, k),
+            _ => (0, 0),
+        }
     }
     fn advance_shifted(&self, x: &mut Fields, gap: Gap, noise: &mut Noise, shift: &Fields) {
         assert!(
@@ -502,16 +506,5 @@ impl Integrator for NonlinearIntegrator {
     }
     fn jumps(&self) -> bool {
         false
-    }
-    fn stats(&self) -> Vec<(String, f64)> {
-        if !self.scheme.monte_carlo() {
-            return vec![];
-        }
-        let (a, p) = self.acceptance();
-        vec![
-            ("accepted".into(), a as f64),
-            ("proposed".into(), p as f64),
-            ("acceptance".into(), a as f64 / p as f64),
-        ]
     }
 }

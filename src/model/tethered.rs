@@ -157,7 +157,11 @@ impl Model for Tethered {
         &["h", "u_L", "u_T"]
     }
     fn blocks(&self) -> Vec<Block> {
-        (0..3).map(|c| Block { components: vec![c] }).collect()
+        (0..3)
+            .map(|c| Block {
+                components: vec![c],
+            })
+            .collect()
     }
     fn kt(&self) -> f64 {
         self.kt
@@ -477,7 +481,11 @@ impl ForceWork for TetheredWork {
             let exx = i_times(d.qx, ux);
             let eyy = i_times(d.qy, uy);
             let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
-            let (sxx, syy, sxy) = (self.spec[2][d.idx], self.spec[3][d.idx], self.spec[4][d.idx]);
+            let (sxx, syy, sxy) = (
+                self.spec[2][d.idx],
+                self.spec[3][d.idx],
+                self.spec[4][d.idx],
+            );
             let strs = sxx + syy;
             // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
             let txx = 2.0 * mu * sxx + lam * strs;
@@ -591,7 +599,10 @@ mod tests {
                 (fd - predicted).abs() < 1e-7 * predicted.abs().max(1e-3),
                 "n = {n}: finite difference {fd} vs force {predicted}"
             );
-            assert!(predicted.abs() > 1e-6, "the test direction must see the coupling");
+            assert!(
+                predicted.abs() > 1e-6,
+                "the test direction must see the coupling"
+            );
         }
     }
 

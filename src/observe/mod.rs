@@ -7,6 +7,7 @@ pub mod blocks;
 pub mod correlation;
 pub mod msd;
 pub mod response;
+pub mod sampler;
 pub mod scattering;
 pub mod spectrum;
 
@@ -70,6 +71,9 @@ pub trait Accumulator: Send {
         _noise: &crate::noise::Noise,
     ) {
     }
+    /// Called after every update of the free trajectory with the Monte Carlo
+    /// moves it accepted and proposed (zeros for a dynamics).
+    fn after_advance(&mut self, _accepted: u64, _proposed: u64) {}
     fn observe(&mut self, x: &Fields);
     fn finish(self: Box<Self>) -> SeriesSet;
     /// Write the state a checkpoint keeps (not scratch space).

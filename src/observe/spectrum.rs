@@ -261,7 +261,11 @@ impl ObserverSpec for SpectrumSpec {
         if let Some(kr) = &self.kappa_r {
             let (s, err) = (&vals[0], &errs[0]);
             let k: Vec<f64> = kr.kt_inv_q4.iter().zip(s).map(|(a, s)| a / s).collect();
-            let ke: Vec<f64> = k.iter().zip(s.iter().zip(err)).map(|(k, (s, e))| k * e / s).collect();
+            let ke: Vec<f64> = k
+                .iter()
+                .zip(s.iter().zip(err))
+                .map(|(k, (s, e))| k * e / s)
+                .collect();
             let z1: Vec<f64> = k
                 .iter()
                 .zip(&ke)

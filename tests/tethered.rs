@@ -1,0 +1,142 @@
+//! Frey–Nelson tethered sheet (PHYSICS.md §6): the harmonic limit of all three
+//! spectra against their closed forms, for every integrator that steps the
+//! nonlinear model, and fluctuation–dissipation in the nonlinear regime.
+
+mod common;
+use common::*;
+
+/// A small tethered scene: `dynamics` is the [dynamics] body after the kinetics.
+fn tethered(kt: f64, mu: f64, dynamics: &str, run: &str, observe: &str) -> String {
+    format!(
+        "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = {mu:e}\nlame_lambda = {mu:e}\nkT = {kt:e}\n\n[box]\nn = 16\nlength = 8.0\n\n[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\n{dynamics}\n\n[run]\n{run}\n\n{observe}\n"
+    )
+}
+
+fn spectrum_z(secs: &[flicker::observe::Section], name: &str, scale: f64) -> Vec<f64> {
+    let s = section(secs, "spectrum");
+    let th: Vec<f64> = data(s, &format!("{name}_theory"))
+        .iter()
+        .map(|t| t * scale)
+        .collect();
+    zscores(data(s, name), data(s, &format!("{name}_err")), &th)
+}
+
+/// kT = 1e-4 << kappa, mu: the nonlinear strain is ~1e-4 of the harmonic energy,
+/// far below the errors, so S_hh, S_uL and S_uT follow kT/(kappa q^4),
+/// kT/((2 mu + lambda) q^2) and kT/(mu q^2) for etd1 and etd2 (the harmonic part exact). The same data judged
+/// against a theory 3% off must fail: the test can see an error of that size
+/// (the spectra's errors are ~0.3-1% per bin).
+#[test]
+fn harmonic_limit_all_three_spectra_follow_the_closed_forms() {
+    for (integ, dt) in [("etd2", 0.1), ("etd1", 0.1)] {
+        let secs = run(
+            &tethered(
+                1e-4,
+                1.0,
+                &format!("integrator = \"{integ}\"\ndt = {dt:e}"),
+                "steps = 4000\nequilibration = 0\nreplicas = 4\nseed = 21",
+                "[observe.spectrum]\nevery = 4\nbins = 12",
+            ),
+            &[],
+        );
+        for name in ["S", "phonon_L", "phonon_T"] {
+            assert_consistent(&spectrum_z(&secs, name, 1.0), &format!("{integ}: {name}"));
+            if integ == "etd2" {
+                assert_inconsistent(
+                    &spectrum_z(&secs, name, 1.03),
+                    &format!("{integ}: {name} against a theory 3% off"),
+                );
+            }
+        }
+        // kappa_R = kT/(q^4 S) is kappa here.
+        let s = section(&secs, "spectrum");
+        let z = zscores(
+            data(s, "kappa_R"),
+            data(s, "kappa_R_err"),
+            data(s, "kappa_R_theory"),
+        );
+        assert_consistent(&z, &format!("{integ}: kappa_R"));
+    }
+}
+
+/// Stochastic Heun is explicit in the harmonic part too: in the harmonic limit
+/// each mode's stationary variance is kT/E times (2 - x)/(2 - x + x^2/2),
+/// x = Lambda E dt (PHYSICS.md §7). On an 8x8 grid at x_max = 0.78 that bias is up
+/// to 20%: all three spectra must follow the biased closed form, and must fail
+/// against the unbiased one.
+#[test]
+fn heun_in_the_harmonic_limit_has_its_closed_form_bias() {
+    let text = tethered(
+        1e-4,
+        1.0,
+        "integrator = \"heun\"\ndt = 2e-3",
+        "steps = 40000\nequilibration = 0\nreplicas = 4\nseed = 22",
+        "[observe.spectrum]\nevery = 40\nbins = 6",
+    )
+    .replace("n = 16", "n = 8");
+    let p = plan(&text, &[]);
+    let secs = run_plan(&p);
+    let bins =
+        flicker::grid::Binning::new(&p.modes, p.scene.observe.spectrum.as_ref().unwrap().bins);
+    let s = section(&secs, "spectrum");
+    for (c, name) in ["S", "phonon_L", "phonon_T"].iter().enumerate() {
+        let op = &p.ops[c];
+        let biased = bins.average(|m| {
+            let x = op.rates[m] * 2e-3;
+            1e-4 / op.energy.data[m] * (2.0 - x) / (2.0 - x + 0.5 * x * x)
+        });
+        let (v, e) = (data(s, name), data(s, &format!("{name}_err")));
+        assert_consistent(
+            &zscores(v, e, &biased),
+            &format!("heun: {name}, biased closed form"),
+        );
+        if *name == "S" {
+            assert_inconsistent(
+                &zscores(v, e, data(s, &format!("{name}_theory"))),
+                "heun: S against the unbiased theory",
+            );
+        }
+    }
+}
+
+/// Fluctuation–dissipation in the nonlinear regime: kT = 1, mu = lambda = 10 put
+/// the thermal wave number q_th = 1.26 above q_min = 0.79, so the spectrum is far
+/// from harmonic (checked: it fails the harmonic closed form), yet the step
+/// response measured with common random numbers (the twin carries the full
+/// nonlinear force) equals (C(0) - C(t))/kT of the free trajectory. Judged
+/// against 1.1 x (C(0) - C(t))/kT, i.e. a kT 10% off, the same data must fail.
+#[test]
+fn fdt_holds_in_the_nonlinear_regime() {
+    let secs = run(
+        &tethered(
+            1.0,
+            10.0,
+            "integrator = \"etd2\"\ndt = 0.005",
+            "steps = 6000\nequilibration = 1000\nreplicas = 12\nseed = 23",
+            "[observe.spectrum]\nevery = 10\nbins = 8\n\n[observe.response]\namplitude = 0.05\nevery = 4\nmax_lag = 25\nq_max = 1.2",
+        ),
+        &[],
+    );
+    let s = section(&secs, "spectrum");
+    assert_inconsistent(
+        &zscores(data(s, "S"), data(s, "S_err"), data(s, "S_theory")),
+        "nonlinear regime: S against the harmonic theory",
+    );
+    let r = section(&secs, "response");
+    let nl = data(r, "t").len();
+    let (rr, re, fc, fe) = (
+        data(r, "R"),
+        data(r, "R_err"),
+        data(r, "from_correlation"),
+        data(r, "from_correlation_err"),
+    );
+    let z = |scale: f64| -> Vec<f64> {
+        // Lags within a bin are strongly correlated: one mid-window lag per bin.
+        (0..rr.len())
+            .filter(|i| i % nl == nl / 2)
+            .map(|i| (rr[i] - scale * fc[i]) / (re[i].powi(2) + (scale * fe[i]).powi(2)).sqrt())
+            .collect()
+    };
+    assert_consistent(&z(1.0), "nonlinear FDT, mid-window lag per bin");
+    assert_inconsistent(&z(1.1), "nonlinear FDT against a kT 10% off");
+}
