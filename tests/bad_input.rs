@@ -92,7 +92,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "unknown_key_typo.toml",
         "unknown key membrane.kapa",
-        "known in [membrane]: kT, kappa, model, tension",
+        "known in [membrane]: kT, kappa, lame_lambda, lame_mu, model, tension",
     ),
     (
         "unknown_key_extra.toml",
@@ -178,8 +178,8 @@ const CASES: &[(&str, &str, &str)] = &[
     ("tension_nan.toml", "membrane.tension", "a finite number"),
     (
         "model_unknown.toml",
-        "membrane.model = \"tethered\"",
-        "one of \"elastic-surface\", \"director\"",
+        "membrane.model = \"vesicle\"",
+        "one of \"elastic-surface\", \"director\", \"tethered\"",
     ),
     ("n_odd.toml", "box.n = 9", "an even integer in [4, 65536]"),
     ("n_two.toml", "box.n = 2", "[4, 65536]"),
@@ -337,6 +337,62 @@ const CASES: &[(&str, &str, &str)] = &[
         "heun_unstable.toml",
         "dynamics.dt",
         "the largest stable dt is 9.227521e-3",
+    ),
+    // the tethered model
+    (
+        "tethered_lambda_unstable.toml",
+        "membrane.lame_lambda = -1.5: must be > -membrane.lame_mu",
+        "tethered_lambda_unstable.toml:6:",
+    ),
+    (
+        "tethered_mu_zero.toml",
+        "membrane.lame_mu = 0.0: must be a finite number > 0",
+        "tethered_mu_zero.toml:5:",
+    ),
+    (
+        "tethered_mu_missing.toml",
+        "missing key membrane.lame_mu",
+        "shear modulus",
+    ),
+    (
+        "lame_mu_elastic_surface.toml",
+        "membrane.lame_mu is only used by membrane.model = \"tethered\"",
+        "lame_mu_elastic_surface.toml:5:",
+    ),
+    (
+        "tethered_exact.toml",
+        "dynamics.integrator = \"exact\": must be one of \"etd1\", \"etd2\", \"heun\", \"mala\", \"hmc\"",
+        "tethered_exact.toml:15:",
+    ),
+    (
+        "etd2_elastic_surface.toml",
+        "dynamics.integrator = \"etd2\": must be one of \"exact\", \"euler-maruyama\", \"heun\"",
+        "etd2_elastic_surface.toml:13:",
+    ),
+    (
+        "hmc_steps_without_hmc.toml",
+        "dynamics.hmc_steps is only used by dynamics.integrator = \"hmc\"",
+        "hmc_steps_without_hmc.toml:15:",
+    ),
+    (
+        "hmc_steps_zero.toml",
+        "dynamics.hmc_steps = 0: must be an integer in [1, 100000]",
+        "hmc_steps_zero.toml:16:",
+    ),
+    (
+        "mala_with_correlation.toml",
+        "dynamics.integrator = \"mala\" samples statics only",
+        "mala_with_correlation.toml:15:",
+    ),
+    (
+        "friction_inplane_zimm.toml",
+        "dynamics.friction_inplane is the Rouse friction of the phonons",
+        "friction_inplane_zimm.toml:15:",
+    ),
+    (
+        "friction_inplane_negative.toml",
+        "dynamics.friction_inplane = -1.0: must be a finite number > 0",
+        "friction_inplane_negative.toml:15:",
     ),
 ];
 

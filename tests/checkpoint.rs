@@ -449,3 +449,67 @@ fn wrong_checkpoints_are_refused_naming_the_reason() {
         &fingerprint(&d.join("r.h5")),
     );
 }
+
+/// The tethered model through checkpoints: the nonlinear integrator's forced twin
+/// (response) and the Monte Carlo acceptance counts (the sampler observer) resume
+/// bit for bit, whatever the stops and thread counts.
+#[test]
+fn tethered_runs_resume_to_the_same_bits() {
+    let base = "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 10.0\nlame_lambda = 10.0\nkT = 1.0\n\n[box]\nn = 8\nlength = 8.0\n\n[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\n";
+    for (dynamics, observe) in [
+        (
+            "integrator = \"etd2\"\ndt = 0.01",
+            "[observe.spectrum]\nevery = 3\n\n[observe.response]\nevery = 4\nmax_lag = 5\nq_max = 1.6",
+        ),
+        (
+            "integrator = \"hmc\"\ndt = 0.3\nhmc_steps = 3",
+            "[observe.spectrum]\nevery = 2",
+        ),
+        (
+            "integrator = \"mala\"\ndt = 0.5",
+            "[observe.spectrum]\nevery = 2",
+        ),
+    ] {
+        let text = format!(
+            "{base}{dynamics}\n\n[run]\nsteps = 400\nreplicas = 3\nseed = 9\n\n{observe}\n"
+        );
+        let scene = flicker::scene::parse(&text, "scene.toml", "scene", &[]).unwrap();
+        let p = Plan::new(scene).unwrap();
+        let pb = ProgressBar::hidden();
+        let want = bits(
+            &in_pool(2, || ensemble::run(&p, 0..3, &pb))
+                .unwrap()
+                .sections,
+        );
+        assert!(!want.is_empty());
+        let d = dir("tethered");
+        let ckpt = d.join("t.checkpoint");
+        let mut loaded = None;
+        let mut sessions = 0;
+        let got = loop {
+            sessions += 1;
+            let stop = Stop::never();
+            if sessions < 4 {
+                stop.trigger(15);
+            }
+            let control = Control {
+                every: Some(Every::Steps(50)),
+                checkpoint: Some(ckpt.clone()),
+                stop,
+                resume: loaded.as_ref(),
+            };
+            let threads = 1 + sessions % 2;
+            match in_pool(threads, || ensemble::run_with(&p, 0..3, &pb, &control)).unwrap() {
+                Some(out) => break out,
+                None => loaded = Some(checkpoint::read(&ckpt).unwrap()),
+            }
+        };
+        assert_eq!(sessions, 4, "{dynamics}");
+        assert_eq!(bits(&got.sections), want, "{dynamics}");
+        if dynamics.contains("hmc") || dynamics.contains("mala") {
+            let s = got.sections.iter().find(|s| s.group == "sampler").unwrap();
+            let a = s.attrs.iter().find(|(n, _)| n == "acceptance").unwrap().1;
+            assert!(a > 0.0 && a < 1.0, "{dynamics}: acceptance {a}");
+        }
+    }
+}

@@ -100,20 +100,23 @@ fn heun_in_the_harmonic_limit_has_its_closed_form_bias() {
 }
 
 /// Fluctuation–dissipation in the nonlinear regime: kT = 1, mu = lambda = 10 put
-/// the thermal wave number q_th = 1.26 above q_min = 0.79, so the spectrum is far
+/// the thermal wave number q_th = 1.26 above q_min = 0.79 (forced: the four
+/// shells |q| <= 4, all inside the nonlinear disc), so the spectrum is far
 /// from harmonic (checked: it fails the harmonic closed form), yet the step
 /// response measured with common random numbers (the twin carries the full
 /// nonlinear force) equals (C(0) - C(t))/kT of the free trajectory. Judged
 /// against 1.1 x (C(0) - C(t))/kT, i.e. a kT 10% off, the same data must fail.
+/// The step matters: at dt = 0.005 the etd2 step bias of the explicit nonlinear
+/// force shows as an FDT violation of 8 errors in the |q| = 4 shell (measured).
 #[test]
 fn fdt_holds_in_the_nonlinear_regime() {
     let secs = run(
         &tethered(
             1.0,
             10.0,
-            "integrator = \"etd2\"\ndt = 0.005",
-            "steps = 6000\nequilibration = 1000\nreplicas = 12\nseed = 23",
-            "[observe.spectrum]\nevery = 10\nbins = 8\n\n[observe.response]\namplitude = 0.05\nevery = 4\nmax_lag = 25\nq_max = 1.2",
+            "integrator = \"etd2\"\ndt = 0.0025",
+            "steps = 12000\nequilibration = 2000\nreplicas = 12\nseed = 23",
+            "[observe.spectrum]\nevery = 10\nbins = 8\n\n[observe.response]\namplitude = 0.05\nevery = 8\nmax_lag = 25\nq_max = 4.0",
         ),
         &[],
     );
@@ -138,5 +141,63 @@ fn fdt_holds_in_the_nonlinear_regime() {
             .collect()
     };
     assert_consistent(&z(1.0), "nonlinear FDT, mid-window lag per bin");
+    let zmax = (0..rr.len())
+        .filter(|i| i % nl != 0)
+        .map(|i| ((rr[i] - fc[i]) / (re[i].powi(2) + fe[i].powi(2)).sqrt()).abs())
+        .fold(0.0f64, f64::max);
+    eprintln!("nonlinear FDT: largest |z| over bins and lags = {zmax:.2}");
+    assert!(zmax < 4.5, "nonlinear FDT violated by {zmax:.2} errors");
     assert_inconsistent(&z(1.1), "nonlinear FDT against a kT 10% off");
+}
+
+/// The two Metropolis-adjusted samplers at large steps (Fourier-accelerated
+/// units, every harmonic rate 1): MALA at dt = 0.05 (acceptance ~0.78) and HMC
+/// with 4 leapfrog steps of 0.4 (acceptance ~0.64) sample the same exp(-H/kT) in
+/// the nonlinear regime: all three spectra agree within errors, while both are
+/// far from the harmonic theory (which the same comparison must reject). In
+/// README: both also agree with etd2 at dt = 0.0025 within about 2 errors.
+#[test]
+fn mala_and_hmc_at_large_steps_sample_the_same_nonlinear_statics() {
+    let nonlinear = |dynamics: &str, steps: u64, every: u64, seed: u64| {
+        run(
+            &tethered(
+                1.0,
+                10.0,
+                dynamics,
+                &format!("steps = {steps}\nequilibration = 200\nreplicas = 4\nseed = {seed}"),
+                &format!("[observe.spectrum]\nevery = {every}\nbins = 8"),
+            ),
+            &[],
+        )
+    };
+    let mala = nonlinear("integrator = \"mala\"\ndt = 0.05", 10000, 2, 41);
+    let hmc = nonlinear("integrator = \"hmc\"\ndt = 0.4\nhmc_steps = 4", 2500, 1, 42);
+    for (label, secs) in [("mala", &mala), ("hmc", &hmc)] {
+        let s = section(secs, "sampler");
+        let a = s.attrs.iter().find(|(n, _)| n == "acceptance").unwrap().1;
+        eprintln!("{label}: acceptance {a:.3}");
+        assert!(
+            a > 0.3,
+            "{label}: acceptance {a} (the step is meant to be large, not useless)"
+        );
+    }
+    let (sm, sh) = (section(&mala, "spectrum"), section(&hmc, "spectrum"));
+    for name in ["S", "phonon_L", "phonon_T"] {
+        let e = format!("{name}_err");
+        let z: Vec<f64> = data(sm, name)
+            .iter()
+            .zip(data(sm, &e))
+            .zip(data(sh, name).iter().zip(data(sh, &e)))
+            .map(|((a, ea), (b, eb))| (a - b) / (ea * ea + eb * eb).sqrt())
+            .collect();
+        assert_consistent(&z, &format!("mala vs hmc: {name}"));
+        assert_inconsistent(
+            &zscores(
+                data(sm, name),
+                data(sm, &e),
+                data(sm, &format!("{name}_theory")),
+            ),
+            &format!("mala: {name} against the harmonic theory"),
+        );
+    }
 }
