@@ -221,10 +221,9 @@ impl NonlinearIntegrator {
     fn harmonic(&self, x: &Fields) -> f64 {
         let mut s = 0.0;
         for c in &self.coeffs {
-            let f = &x.c[c.comp];
-            for m in 0..self.modes {
+            for (m, (z, e)) in x.c[c.comp].iter().zip(&c.e).enumerate() {
                 let w = if m < self.n_complex { 2.0 } else { 1.0 };
-                s += w * c.e[m] * f[m].norm_sqr();
+                s += w * e * z.norm_sqr();
             }
         }
         s / (2.0 * self.area)
@@ -396,9 +395,8 @@ impl NonlinearIntegrator {
                     0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
                 let mut k = 0;
                 for c in &self.coeffs {
-                    let f = &mut v.c[c.comp];
-                    for m in 0..self.modes {
-                        f[m] = if m < self.n_complex {
+                    for (m, f) in v.c[c.comp].iter_mut().enumerate() {
+                        *f = if m < self.n_complex {
                             k += 2;
                             Complex64::new(c.s_eq[m] * z[k - 2], c.s_eq[m] * z[k - 1])
                         } else {
