@@ -6,6 +6,7 @@
 
 pub mod checkpoint;
 pub mod cli;
+pub mod dispersion;
 pub mod ensemble;
 pub mod error;
 pub mod fit;
