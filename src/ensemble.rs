@@ -294,7 +294,12 @@ impl<'p> Replica<'p> {
             for a in self.accs.iter_mut() {
                 a.before_advance(plan.integrator.as_ref(), gap, &self.noise);
             }
-            plan.integrator.advance(&mut self.x, gap, &mut self.noise);
+            let (acc, prop) = plan
+                .integrator
+                .advance_counted(&mut self.x, gap, &mut self.noise);
+            for a in self.accs.iter_mut() {
+                a.after_advance(acc, prop);
+            }
             check_finite(plan, &self.x, self.index, t, "run")?;
             if let Some(sl) = &plan.slaved {
                 sl.apply(&mut self.x, &mut self.noise);
