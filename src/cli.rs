@@ -60,6 +60,9 @@ pub enum Command {
         /// Go on from a checkpoint of this scene (same seed, --set and --replicas).
         #[arg(long, value_name = "CHECKPOINT")]
         resume: Option<PathBuf>,
+        /// Run a physically unstable cylinder scene: deterministic linear growth.
+        #[arg(long)]
+        allow_unstable: bool,
     },
     /// Combine slices written by `run --replicas` into the file of the whole ensemble.
     Merge {
@@ -107,7 +110,23 @@ pub fn execute(cli: Cli) -> Result<()> {
             replicas,
             checkpoint,
             resume,
+            allow_unstable,
         } => with_pool(scene.threads, || {
+            if crate::scene::cylinder::is_cylinder(&scene.scene, &scene.set)? {
+                return crate::cylinder::run(
+                    &scene.scene,
+                    &scene.set,
+                    out,
+                    force,
+                    quiet,
+                    allow_unstable,
+                );
+            }
+            if allow_unstable {
+                return Err(Error::input(
+                    "--allow-unstable: only for membrane.model = \"cylinder\" (planar scenes use dynamics.allow_unstable)",
+                ));
+            }
             run(&RunArgs {
                 scene: &scene,
                 out,
@@ -125,6 +144,9 @@ pub fn execute(cli: Cli) -> Result<()> {
             quiet,
         } => crate::merge::command(&parts, &out, force, quiet),
         Command::Check { scene } => with_pool(scene.threads, || {
+            if crate::scene::cylinder::is_cylinder(&scene.scene, &scene.set)? {
+                return crate::cylinder::check(&scene.scene, &scene.set);
+            }
             let plan = load_plan(&scene)?;
             print!("{}", plan.describe(rayon::current_num_threads()));
             Ok(())
@@ -340,6 +362,9 @@ pub fn write_figure(plan: &Plan, sections: &[crate::observe::Section], h5: &Path
 }
 
 fn theory(a: &SceneArgs, out: Option<PathBuf>, force: bool) -> Result<()> {
+    if crate::scene::cylinder::is_cylinder(&a.scene, &a.set)? {
+        return crate::cylinder::theory_command(&a.scene, &a.set, out, force);
+    }
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, "-theory"));
     crate::io::prepare_output(&path, force)?;

@@ -6,6 +6,7 @@
 
 pub mod checkpoint;
 pub mod cli;
+pub mod cylinder;
 pub mod dispersion;
 pub mod ensemble;
 pub mod error;

@@ -9,6 +9,8 @@ use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 use toml::{Table, Value};
 
+pub mod cylinder;
+
 /// Which membrane model the scene asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ModelKind {
@@ -345,6 +347,13 @@ const SCHEMA: &[&str] = &[
     "dispersion.q_min",
     "dispersion.q_max",
     "dispersion.points",
+    // membrane.model = "cylinder" only (src/scene/cylinder.rs)
+    "membrane.pressure",
+    "membrane.area_conservation",
+    "cylinder.radius",
+    "cylinder.length",
+    "cylinder.max_n",
+    "cylinder.max_m",
 ];
 
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
@@ -1274,6 +1283,12 @@ pub const MAX_DISPERSION_POINTS: u64 = 100_000;
 
 /// Read and validate a `flicker dispersion` scene, applying overrides first.
 pub fn load_dispersion(path: &Path, overrides: &[String]) -> Result<DispersionScene> {
+    let (text, file, name) = read_text(path)?;
+    parse_dispersion(&text, &file, &name, overrides)
+}
+
+/// A scene file's text, its displayed path and the scene name (the file stem).
+fn read_text(path: &Path) -> Result<(String, String, String)> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound => Error::input(format!("{file}: scene file not found")),
@@ -1283,7 +1298,7 @@ pub fn load_dispersion(path: &Path, overrides: &[String]) -> Result<DispersionSc
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "scene".into());
-    parse_dispersion(&text, &file, &name, overrides)
+    Ok((text, file, name))
 }
 
 /// Parse a dispersion scene's text (see [`load_dispersion`]).
