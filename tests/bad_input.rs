@@ -1076,3 +1076,129 @@ fn dispersion_and_simulation_scenes_do_not_mix() {
     assert!(!x.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `membrane.model = "cylinder"` scenes (tests/bad_scenes/cylinder/), each one defect
+/// away from a small valid cylinder scene: (file, key named, one more substring).
+const CYLINDER_CASES: &[(&str, &str, &str)] = &[
+    (
+        "length_missing.toml",
+        "missing key cylinder.length",
+        "length",
+    ),
+    (
+        "radius_zero.toml",
+        "cylinder.radius = 0.0",
+        "a finite number > 0",
+    ),
+    (
+        "max_n_huge.toml",
+        "cylinder.max_n = 1000",
+        "an integer in [0, 64]",
+    ),
+    (
+        "max_m_negative.toml",
+        "cylinder.max_m = -1",
+        "an integer in [0, 256]",
+    ),
+    (
+        "kinetics_zimm.toml",
+        "dynamics.kinetics = \"zimm\"",
+        "one of \"rouse\"",
+    ),
+    (
+        "friction_missing.toml",
+        "missing key dynamics.friction",
+        "1/lambda",
+    ),
+    (
+        "area_conservation_string.toml",
+        "membrane.area_conservation = \"yes\"",
+        "true or false",
+    ),
+    (
+        "pressure_string.toml",
+        "membrane.pressure = \"high\"",
+        "a finite number",
+    ),
+    (
+        "pressure_nan.toml",
+        "membrane.pressure = NaN",
+        "a finite number",
+    ),
+    (
+        "tension_key.toml",
+        "membrane.tension is not used",
+        "tension_key.toml:5:",
+    ),
+    ("box_table.toml", "box is not used", "box_table.toml:8:"),
+    ("one_replica.toml", "run.replicas = 1", "at least 2"),
+    (
+        "unknown_key.toml",
+        "cylinder.lenght",
+        "known in [cylinder]: length",
+    ),
+    (
+        "initial_bad.toml",
+        "run.initial = \"flat\"",
+        "\"perturbed\"",
+    ),
+    (
+        "unstable_high.toml",
+        "membrane.pressure = 1.2",
+        "unstable band n = 0; fastest growing mode (n, m) = (0, 1)",
+    ),
+    (
+        "unstable_low.toml",
+        "membrane.pressure = -2.5",
+        "unstable band n = +-1; fastest growing mode (n, m) = (1, 2)",
+    ),
+];
+
+#[test]
+fn bad_cylinder_scenes_exit_2_with_one_line() {
+    let dir = temp_dir("cylinder");
+    let mut failures = Vec::new();
+    for &(file, key, extra) in CYLINDER_CASES {
+        let path = scene_path("cylinder").join(file);
+        let out_file = dir.join(file.replace(".toml", ".h5"));
+        for cmd in ["run", "check"] {
+            let out = flicker(&[
+                cmd,
+                path.to_str().unwrap(),
+                "--out",
+                out_file.to_str().unwrap(),
+            ]);
+            let out = if cmd == "check" {
+                flicker(&[cmd, path.to_str().unwrap()])
+            } else {
+                out
+            };
+            let p = problems(&out, 2, &[file, key, extra]);
+            if out_file.exists() {
+                failures.push(format!("{file}: output file created"));
+            }
+            failures.extend(
+                p.into_iter()
+                    .map(|m| format!("{file} (cylinder {cmd}): {m}")),
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        failures.is_empty(),
+        "{} problems:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    let mut listed: Vec<&str> = CYLINDER_CASES.iter().map(|c| c.0).collect();
+    listed.sort_unstable();
+    let mut files: Vec<String> = std::fs::read_dir(scene_path("cylinder"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort_unstable();
+    assert_eq!(
+        files, listed,
+        "tests/bad_scenes/cylinder/ and CYLINDER_CASES differ"
+    );
+}

@@ -1,0 +1,196 @@
+//! Foltin's cylinder (docs/cylinder.md): deterministic rates against eq. 24,
+//! stochastic rates and spectra against eq. 24 and kT/(A eps) by chi-square, every
+//! stability boundary, `--allow-unstable` growth and Table I.
+
+use flicker::io::h5::read_f64;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_flicker");
+
+fn config(name: &str) -> String {
+    format!("{}/configs/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn out(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("flicker-cylinder-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(format!("{tag}.h5"))
+}
+
+fn flicker(args: &[&str]) -> Output {
+    Command::new(BIN).args(args).output().unwrap()
+}
+
+fn run(scene: &str, tag: &str, set: &[&str]) -> (Output, PathBuf) {
+    let o = out(tag);
+    let mut a = vec!["run", scene, "--out", o.to_str().unwrap(), "--force"];
+    for s in set {
+        a.push("--set");
+        a.push(s);
+    }
+    (flicker(&a), o)
+}
+
+fn data(p: &PathBuf, name: &str) -> Vec<f64> {
+    read_f64(p, &format!("modes/{name}")).unwrap().0
+}
+
+/// Wilson-Hilferty: the chi-square with k degrees of freedom exceeds this 4 sigma above its median.
+fn chi2_limit(k: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + 4.0 * a.sqrt()).powi(3)
+}
+
+/// Deterministic relaxation: rates within 1 % of eq. 24, with and without
+/// conservation, at a radius and kappa that are not 1 and dp inside the band.
+#[test]
+fn deterministic_rates_match_eq24() {
+    let relax = config("cylinder-relax.toml");
+    for (tag, set) in [
+        ("relax", vec![]),
+        ("relax-free", vec!["membrane.area_conservation=false"]),
+        (
+            "relax-scaled",
+            vec![
+                "cylinder.radius=2.5",
+                "membrane.kappa=3.0",
+                "membrane.pressure=-0.35",
+            ],
+        ),
+    ] {
+        let (o, p) = run(&relax, tag, &set);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (r, t) = (data(&p, "rate"), data(&p, "rate_theory"));
+        assert!(r.len() > 30);
+        for (a, b) in r.iter().zip(&t) {
+            assert!((a / b - 1.0).abs() < 0.01, "{tag}: {a} vs {b}");
+        }
+    }
+}
+
+/// Stochastic ensemble: spectra and rates against theory, chi-square at 4 sigma.
+/// Checked while developing: a noise variance 10 % too large gives spectrum
+/// chi^2 ~ 300 for 18 modes, and the mobility without the conservation factor
+/// fails the rate chi^2 by orders of magnitude.
+#[test]
+fn stochastic_spectra_and_rates() {
+    for (tag, scene) in [
+        ("stoch", "cylinder.toml"),
+        ("stoch-free", "cylinder-free.toml"),
+    ] {
+        let (o, p) = run(&config(scene), tag, &["run.replicas=32", "run.steps=10000"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for (m, e, t) in [
+            ("S", "S_err", "S_theory"),
+            ("rate", "rate_err", "rate_theory"),
+        ] {
+            let (m, e, t) = (data(&p, m), data(&p, e), data(&p, t));
+            let chi: f64 = (0..m.len()).map(|j| ((m[j] - t[j]) / e[j]).powi(2)).sum();
+            let lim = chi2_limit(m.len() as f64);
+            assert!(
+                chi < lim,
+                "{tag}: chi^2 {chi} > {lim} for {} modes",
+                m.len()
+            );
+        }
+    }
+}
+
+fn pressure_run(dp: f64) -> Output {
+    let o = out(&format!("dp{dp}"));
+    flicker(&[
+        "run",
+        &config("cylinder-relax.toml"),
+        "--set",
+        &format!("membrane.pressure={dp}"),
+        "--out",
+        o.to_str().unwrap(),
+        "--force",
+        "--quiet",
+    ])
+}
+
+/// Every boundary of the stable interval (-2, 1): inside runs, on it or beyond
+/// refused (exit 2) naming the band and the fastest growing mode.
+#[test]
+fn stability_boundaries_refused_before_running() {
+    for dp in [0.999, -1.999, 0.0] {
+        let o = pressure_run(dp);
+        assert!(
+            o.status.success(),
+            "dp {dp}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    for (dp, band) in [
+        (1.0, "n = 0"),
+        (1.5, "n = 0"),
+        (-2.0, "n = +-1"),
+        (-2.5, "n = +-1"),
+        (-3.0, "|n| = 2"),
+        (-8.0, "|n| = 3"),
+    ] {
+        let o = pressure_run(dp);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "dp {dp}: {err}");
+        assert!(
+            err.contains(band) && err.contains("membrane.pressure"),
+            "{err}"
+        );
+        assert!(
+            err.contains("fastest growing mode")
+                || err.contains("no mode of this finite cylinder grows"),
+            "{err}"
+        );
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+    // On the boundary dp = 1 nothing of the finite cylinder grows (rate q^4 > 0), past it (0, 1) does.
+    let o = pressure_run(1.0);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no mode of this finite cylinder grows"));
+}
+
+/// `--allow-unstable`: deterministic growth, measured growth rate = eq. 24 to 1 %.
+#[test]
+fn allow_unstable_measures_growth() {
+    let o = out("unstable");
+    let r = flicker(&[
+        "run",
+        &config("cylinder-unstable.toml"),
+        "--allow-unstable",
+        "--out",
+        o.to_str().unwrap(),
+        "--force",
+    ]);
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(text.contains("growth rates (measured vs eq. 24)"), "{text}");
+    let (m, t) = (data(&o, "rate"), data(&o, "rate_theory"));
+    assert!(t.iter().any(|x| *x < 0.0));
+    for (a, b) in m.iter().zip(&t) {
+        assert!((a / b - 1.0).abs() < 0.01, "{a} vs {b}");
+    }
+}
+
+/// `flicker theory` prints Table I (dp = 0: 1, q^2; 2 q^2, q^2; 9, 4/5 x 9).
+#[test]
+fn theory_prints_table_i() {
+    let o = out("theory");
+    let r = flicker(&[
+        "theory",
+        &config("cylinder.toml"),
+        "--out",
+        o.to_str().unwrap(),
+        "--force",
+    ]);
+    let text = String::from_utf8_lossy(&r.stdout);
+    assert!(r.status.success());
+    for row in [
+        "0 peristaltic  1 + ...",
+        "+-1 kink       2 q^2 + ...",
+        "4/5 x 9 + ...",
+    ] {
+        assert!(text.contains(row), "{text}");
+    }
+    assert!(!data(&o, "rate_theory").is_empty());
+}
