@@ -32,7 +32,7 @@ fn run(scene: &str, tag: &str, set: &[&str]) -> (Output, PathBuf) {
     (flicker(&a), o)
 }
 
-fn data(p: &PathBuf, name: &str) -> Vec<f64> {
+fn data(p: &std::path::Path, name: &str) -> Vec<f64> {
     read_f64(p, &format!("modes/{name}")).unwrap().0
 }
 
@@ -71,8 +71,8 @@ fn deterministic_rates_match_eq24() {
 
 /// Stochastic ensemble: spectra and rates against theory, chi-square at 4 sigma.
 /// Checked while developing: a noise variance 10 % too large gives spectrum
-/// chi^2 ~ 300 for 18 modes, and the mobility without the conservation factor
-/// fails the rate chi^2 by orders of magnitude.
+/// chi^2 = 1.7e4 for 18 modes (limit 53), and the mobility without the
+/// conservation factor (K = 0 in eq. 12) gives rate chi^2 = 1.9e4.
 #[test]
 fn stochastic_spectra_and_rates() {
     for (tag, scene) in [

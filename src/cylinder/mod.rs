@@ -211,20 +211,20 @@ pub fn table_i(s: &CylinderScene, measured: Option<(&[Mode], &[f64], &[f64])>) -
         let norm = rate_unit(s) * if q2 { qr * qr } else { 1.0 };
         let exact = rate_theory(s, row.n, m as f64 * q1) / norm;
         let _ = write!(t, "  {:<3} {:<3} {:<12.6} {:<14.6}", row.n, m, coef, exact);
-        if let Some((modes, rate, err)) = measured {
-            if let Some(j) = modes.iter().position(|md| md.n == row.n && md.m == m) {
-                let z = if err[j] > 0.0 {
-                    format!("{:+.2}", (rate[j] / norm - exact) / (err[j] / norm))
-                } else {
-                    format!("rel. {:+.1e}", rate[j] / norm / exact - 1.0)
-                };
-                let _ = write!(
-                    t,
-                    " {:<10.6} +- {:<9.2e} {z}",
-                    rate[j] / norm,
-                    err[j] / norm
-                );
-            }
+        if let Some((modes, rate, err)) = measured
+            && let Some(j) = modes.iter().position(|md| md.n == row.n && md.m == m)
+        {
+            let z = if err[j] > 0.0 {
+                format!("{:+.2}", (rate[j] / norm - exact) / (err[j] / norm))
+            } else {
+                format!("rel. {:+.1e}", rate[j] / norm / exact - 1.0)
+            };
+            let _ = write!(
+                t,
+                " {:<10.6} +- {:<9.2e} {z}",
+                rate[j] / norm,
+                err[j] / norm
+            );
         }
         t.push('\n');
     }
@@ -356,8 +356,8 @@ pub fn run(
     if quiet {
         println!("{}", out.display());
     } else {
-        print!(
-            "{}{report}results written to {}\n",
+        println!(
+            "{}{report}results written to {}",
             describe(&s, &modes),
             out.display()
         );
