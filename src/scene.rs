@@ -829,6 +829,18 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             )));
         }
     }
+    for k in [
+        "cylinder",
+        "membrane.pressure",
+        "membrane.area_conservation",
+    ] {
+        if r.lookup(k).is_some() {
+            return Err(Error::input(format!(
+                "{}: {k} is only used by membrane.model = \"cylinder\"",
+                r.at(k)
+            )));
+        }
+    }
     // Each model adds its name here and a ModelKind.
     let model = match r.choice(
         "membrane.model",

@@ -46,6 +46,12 @@ max_lag = 5
 /// (file in tests/bad_scenes, key the message must name, one more substring: the
 /// line `file.toml:LINE`, the allowed range or values, or the reason).
 const CASES: &[(&str, &str, &str)] = &[
+    // a cylinder key in a planar scene
+    (
+        "cylinder_key_on_planar.toml",
+        "membrane.pressure is only used by membrane.model = \"cylinder\"",
+        "cylinder_key_on_planar.toml:5:",
+    ),
     // TOML syntax
     (
         "syntax_error.toml",
@@ -92,7 +98,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "unknown_key_typo.toml",
         "unknown key membrane.kapa",
-        "known in [membrane]: kT, kappa, model, tension",
+        "known in [membrane]: area_conservation, kT, kappa, model, pressure, tension",
     ),
     (
         "unknown_key_extra.toml",
