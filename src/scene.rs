@@ -9,6 +9,8 @@ use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 use toml::{Table, Value};
 
+pub mod cylinder;
+
 /// Which membrane model the scene asks for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ModelKind {
@@ -453,6 +455,13 @@ const SCHEMA: &[&str] = &[
     "dispersion.q_min",
     "dispersion.q_max",
     "dispersion.points",
+    // membrane.model = "cylinder" only (src/scene/cylinder.rs)
+    "membrane.pressure",
+    "membrane.area_conservation",
+    "cylinder.radius",
+    "cylinder.length",
+    "cylinder.max_n",
+    "cylinder.max_m",
 ];
 
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
@@ -925,6 +934,18 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             return Err(Error::input(format!(
                 "{}: [{t}] is only used by `flicker dispersion` (remove it from scenes for run, check and theory)",
                 r.at(t)
+            )));
+        }
+    }
+    for k in [
+        "cylinder",
+        "membrane.pressure",
+        "membrane.area_conservation",
+    ] {
+        if r.lookup(k).is_some() {
+            return Err(Error::input(format!(
+                "{}: {k} is only used by membrane.model = \"cylinder\"",
+                r.at(k)
             )));
         }
     }
@@ -1704,6 +1725,12 @@ pub const MAX_DISPERSION_POINTS: u64 = 100_000;
 
 /// Read and validate a `flicker dispersion` scene, applying overrides first.
 pub fn load_dispersion(path: &Path, overrides: &[String]) -> Result<DispersionScene> {
+    let (text, file, name) = read_text(path)?;
+    parse_dispersion(&text, &file, &name, overrides)
+}
+
+/// A scene file's text, its displayed path and the scene name (the file stem).
+fn read_text(path: &Path) -> Result<(String, String, String)> {
     let file = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound => Error::input(format!("{file}: scene file not found")),
@@ -1713,7 +1740,7 @@ pub fn load_dispersion(path: &Path, overrides: &[String]) -> Result<DispersionSc
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| "scene".into());
-    parse_dispersion(&text, &file, &name, overrides)
+    Ok((text, file, name))
 }
 
 /// Parse a dispersion scene's text (see [`load_dispersion`]).
