@@ -952,10 +952,23 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     // Each model adds its name here and a ModelKind.
     let model = match r.choice(
         "membrane.model",
-        &["elastic-surface", "director", "two-sheet", "tethered"],
+        &[
+            "elastic-surface",
+            "director",
+            "two-sheet",
+            "tethered",
+            "cylinder",
+        ],
         Some("elastic-surface"),
         "the membrane model",
     )? {
+        // Listed so that a typo's message names it; its scenes take their own path.
+        "cylinder" => {
+            return Err(Error::input(format!(
+                "{}: membrane.model = \"cylinder\" is not supported here (flicker run, check and theory take cylinder scenes)",
+                r.at("membrane.model")
+            )));
+        }
         "elastic-surface" => ModelKind::ElasticSurface,
         "director" => ModelKind::Director,
         "two-sheet" => ModelKind::TwoSheet,

@@ -261,7 +261,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "model_unknown.toml",
         "membrane.model = \"vesicle\"",
-        "one of \"elastic-surface\", \"director\", \"two-sheet\", \"tethered\"",
+        "one of \"elastic-surface\", \"director\", \"two-sheet\", \"tethered\", \"cylinder\"",
     ),
     ("n_odd.toml", "box.n = 9", "an even integer in [4, 65536]"),
     ("n_two.toml", "box.n = 2", "[4, 65536]"),
