@@ -6,12 +6,11 @@
 //! The binary runs under `ulimit -v` (4 GiB of address space) with two rayon
 //! threads, so a scene that slips past the memory check fails here instead of
 //! exhausting the machine.
+use crate::common::BIN;
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-
-const BIN: &str = env!("CARGO_BIN_EXE_flicker");
 
 /// The valid scene every bad scene is one defect away from (configs/dimensionless.toml,
 /// shrunk). Each file in tests/bad_scenes/ is `# defect: ...` and then this text, edited.

@@ -2,18 +2,17 @@
 //! from its checkpoint and ends with the file an uninterrupted run writes, bit for
 //! bit in every dataset and attribute but the timestamps; checkpoints of another
 //! scene, slice or version, and damaged or foreign files, are refused.
+use crate::common::BIN;
+use crate::common::bits;
 
 use flicker::checkpoint::{self, Every, signal::Stop};
 use flicker::ensemble::{self, Control};
 use flicker::io::h5::Reader;
-use flicker::observe::{Data, Section};
 use flicker::plan::Plan;
 use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-const BIN: &str = env!("CARGO_BIN_EXE_flicker");
 
 /// Every observer, so every accumulator's state goes through a checkpoint:
 /// spectrum, correlation, MSD and scattering windows, the response twin.
@@ -231,23 +230,6 @@ fn plan(extra: &[&str]) -> Plan {
     let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
     let scene = flicker::scene::parse(SCENE, "scene.toml", "scene", &set).unwrap();
     Plan::new(scene).unwrap()
-}
-
-fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
-    let mut out = Vec::new();
-    for s in secs {
-        for (name, d) in &s.datasets {
-            let v = match d {
-                Data::F64(v) | Data::F64x2(v, _, _) | Data::F64xN(v, _) => {
-                    v.iter().map(|x| x.to_bits()).collect()
-                }
-                Data::U64(v) => v.clone(),
-                Data::Strings(v) => v.iter().flat_map(|s| s.bytes().map(u64::from)).collect(),
-            };
-            out.push((format!("{}/{name}", s.group), v));
-        }
-    }
-    out
 }
 
 fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {

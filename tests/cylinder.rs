@@ -1,12 +1,11 @@
 //! Foltin's cylinder (docs/cylinder.md): deterministic rates against eq. 24,
 //! stochastic rates and spectra against eq. 24 and kT/(A eps) by chi-square, every
 //! stability boundary, `--allow-unstable` growth and Table I.
+use crate::common::BIN;
 
 use flicker::io::h5::read_f64;
 use std::path::PathBuf;
 use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_flicker");
 
 fn config(name: &str) -> String {
     format!("{}/configs/{name}", env!("CARGO_MANIFEST_DIR"))

@@ -2,8 +2,7 @@
 //! the Helfrich and slaved limits, both eigen-rates of the coupled (h, phi_L)
 //! block, and fluctuation–dissipation.
 
-mod common;
-use common::*;
+use crate::common::{self, *};
 use flicker::model::{director, elastic_surface};
 
 /// A director scene: kappa = 1, k2 as given, box 16 x 16 of side 16 (q from 0.39

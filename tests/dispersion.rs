@@ -1,13 +1,12 @@
 //! `flicker dispersion` (src/dispersion/): the complex dispersion relation of a
 //! planar membrane between two fluids against its limits and against closed forms
 //! computed here, independently of the solver.
+use crate::common::BIN;
 
 use flicker::dispersion::{Model, Params, critical_mu, log_grid};
 use num_complex::Complex64 as C;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-const BIN: &str = env!("CARGO_BIN_EXE_flicker");
 
 /// The bilayer of configs/bilayer-water.toml (nm, us, kT).
 fn bilayer() -> Params {

@@ -1,7 +1,6 @@
 //! Extreme parameters: finite and correct (checked against theory), or refused.
 
-mod common;
-use common::*;
+use crate::common::{self, *};
 
 fn static_scene(n: usize, kappa: f64, tension: f64, bins: &str, samples: u64) -> String {
     let obs = format!("[observe.spectrum]\nevery = 1\nbins = {bins}\n");

@@ -1,8 +1,7 @@
 //! Fluctuation–dissipation (PHYSICS.md §8): the step response measured with common
 //! random numbers equals (C(q,0) - C(q,t))/kT from the free trajectory of the same run.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn scene(kinetics: &str, seed: u64) -> String {
     let obs = "[observe.response]\namplitude = 0.1\nevery = 4\nmax_lag = 25\nq_max = 1.5\n";

@@ -3,14 +3,11 @@
 //! wrong errors), the bad-table corpus and bad HDF5 inputs through the binary,
 //! and the Cooke MD spectrum.
 
-mod common;
-use common::*;
+use crate::common::*;
 use flicker::fit::{self, FitModel, Series};
 use flicker::model::{director, elastic_surface};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_flicker");
 
 fn qs(lo: f64, hi: f64, n: usize) -> Vec<f64> {
     (0..n)

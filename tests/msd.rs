@@ -1,8 +1,7 @@
 //! Height mean-square displacement against the exact finite-box mode sum, and the
 //! asymptotic power laws against that sum in a large box (PHYSICS.md §5).
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn msd_scene(kinetics: &str, seed: u64) -> String {
     let obs = "[observe.msd]\nevery = 5\nmax_lag = 40\n";

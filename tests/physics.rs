@@ -4,8 +4,7 @@
 //! kinetic coefficient, wrong noise amplitude, unbiased theory for a biased
 //! scheme) is rejected by the same criterion.
 
-mod common;
-use common::*;
+use crate::common::*;
 use flicker::integrate::explicit::{Scheme, variance_ratio};
 
 const OBS: &str =

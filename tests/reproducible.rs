@@ -1,9 +1,8 @@
 //! Same seed -> same bits, whatever the thread count or the split of the replicas.
 
-mod common;
-use common::*;
+use crate::common::{self, *};
 use flicker::ensemble;
-use flicker::observe::{Data, Section, SeriesSet};
+use flicker::observe::{Section, SeriesSet};
 use indicatif::ProgressBar;
 
 fn scene() -> String {
@@ -17,22 +16,6 @@ fn scene() -> String {
         "steps = 3000\nreplicas = 5\nseed = 99",
         obs,
     )
-}
-
-fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
-    let mut out = Vec::new();
-    for s in secs {
-        for (name, d) in &s.datasets {
-            let v = match d {
-                Data::F64(v) | Data::F64x2(v, _, _) => v.iter().map(|x| x.to_bits()).collect(),
-                Data::F64xN(v, _) => v.iter().map(|x| x.to_bits()).collect(),
-                Data::U64(v) => v.clone(),
-                Data::Strings(v) => v.iter().flat_map(|s| s.bytes().map(u64::from)).collect(),
-            };
-            out.push((format!("{}/{name}", s.group), v));
-        }
-    }
-    out
 }
 
 fn run_threads(threads: usize) -> Vec<Section> {

@@ -3,8 +3,7 @@
 //! MSD measured in the same samples and with the finite-box theory; the fitted
 //! stretched exponent must match the slope theory gives over the same window.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 fn scene(kinetics: &str, seed: u64) -> String {
     let obs = "[observe.scattering]\nk = [1.0, 2.5]\nevery = 10\nmax_lag = 30\n";

@@ -1,12 +1,11 @@
 //! Ensembles split across batch jobs: `run --replicas START..END` slices merged by
 //! `flicker merge` give the file of one run of all replicas, bit for bit in every
 //! dataset and attribute but the timestamps; inconsistent parts are refused.
+use crate::common::BIN;
 
 use flicker::io::h5::Reader;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-const BIN: &str = env!("CARGO_BIN_EXE_flicker");
 
 /// Several observers, 12 replicas of 256 blocks in the fastest bins: the merge
 /// groups replicas, so the uneven slices below cut through groups.

@@ -2,8 +2,7 @@
 //! spectra against their closed forms, for every integrator that steps the
 //! nonlinear model, and fluctuation–dissipation in the nonlinear regime.
 
-mod common;
-use common::*;
+use crate::common::*;
 
 /// A small tethered scene: `dynamics` is the [dynamics] body after the kinetics.
 fn tethered(kt: f64, mu: f64, dynamics: &str, run: &str, observe: &str) -> String {

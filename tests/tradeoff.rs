@@ -4,13 +4,12 @@
 //!
 //! Small scene (16^2, Zimm under tension, rates within a factor 64), so every
 //! sweep here takes well under a second of simulation.
+use crate::common::BIN;
 
 use flicker::scene::IntegratorKind::{self, EulerMaruyama, Exact, Heun};
 use flicker::tradeoff::{Base, COLUMNS, Row};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-
-const BIN: &str = env!("CARGO_BIN_EXE_flicker");
 
 /// Rates from 0.41 (slowest) to 26.3 (stiffest); EM and Heun are stable for dt < 0.0760.
 /// Per replica 200 time units (about 80 slowest relaxation times), observed every 0.2.

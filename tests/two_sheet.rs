@@ -13,8 +13,7 @@
 //! dropping the factor 2 of the centre-mode mobility at kd << 1 moves its ratio
 //! 25 sigma from the measurement (`centre_mode_doubles_at_small_kd`).
 
-mod common;
-use common::*;
+use crate::common::*;
 
 /// A two-sheet scene: `membrane` extra keys, box length, dt, steps, lags.
 fn scene(membrane: &str, dynamics: &str, length: f64, dt: f64, steps: u64, lags: u64) -> String {

@@ -8,6 +8,9 @@ use flicker::plan::Plan;
 use flicker::scene::{self, Scene};
 use indicatif::ProgressBar;
 
+/// The `flicker` binary built for these tests.
+pub const BIN: &str = env!("CARGO_BIN_EXE_flicker");
+
 pub fn scene(text: &str, overrides: &[&str]) -> Scene {
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     scene::parse(text, "test.toml", "test", &o).unwrap_or_else(|e| panic!("scene: {e}"))
