@@ -751,6 +751,15 @@ impl Plan {
             updates / 1e8 / threads as f64,
             mem as f64 / 2f64.powi(20)
         );
+        out += &format!(
+            "normals: {:?} generator ({}; every level gives the same bits)\n",
+            crate::noise::Level::best(),
+            if std::env::var_os("FLICKER_SIMD").is_some() {
+                "FLICKER_SIMD"
+            } else {
+                "the fastest here, timed at start-up"
+            }
+        );
         out
     }
 }

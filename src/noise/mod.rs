@@ -84,15 +84,55 @@ impl Level {
         }
     }
 
-    /// The fastest available level (detected once).
+    /// The level the generator runs at, chosen once per process: `FLICKER_SIMD`
+    /// (`baseline`, `avx2`, `avx512`) if set, otherwise the fastest available
+    /// level by a short timing at start-up. Timing rather than "the widest"
+    /// because on a shared host AVX-512 can lose to AVX2 by 1.4x (its 8-wide
+    /// gathers suffer most from a busy sibling hyperthread). Every level gives
+    /// the same bits, so the choice never changes a result.
     pub fn best() -> Level {
         static BEST: std::sync::LazyLock<Level> = std::sync::LazyLock::new(|| {
-            [Level::Avx512, Level::Avx2]
-                .into_iter()
-                .find(|l| l.available())
-                .unwrap_or(Level::Baseline)
+            std::env::var("FLICKER_SIMD")
+                .ok()
+                .and_then(|v| Level::parse(&v))
+                .filter(|l| l.available())
+                .unwrap_or_else(Level::fastest)
         });
         *BEST
+    }
+
+    /// `baseline`, `avx2` or `avx512` (any case).
+    pub fn parse(name: &str) -> Option<Level> {
+        match name.to_ascii_lowercase().as_str() {
+            "baseline" | "sse2" => Some(Level::Baseline),
+            "avx2" => Some(Level::Avx2),
+            "avx512" | "avx-512" => Some(Level::Avx512),
+            _ => None,
+        }
+    }
+
+    /// The available level that fills 32768 normals fastest: the minimum of
+    /// five interleaved trials each (about 1 ms in all).
+    fn fastest() -> Level {
+        let levels: Vec<Level> = Level::all().into_iter().filter(|l| l.available()).collect();
+        if levels.len() == 1 {
+            return levels[0];
+        }
+        let mut out = vec![0.0; 1 << 15];
+        let mut best = vec![f64::INFINITY; levels.len()];
+        let mut noise: Vec<Noise> = levels.iter().map(|&l| Noise::with_level(0, 0, l)).collect();
+        for _ in 0..5 {
+            for (i, z) in noise.iter_mut().enumerate() {
+                let t = std::time::Instant::now();
+                z.fill(&mut out);
+                std::hint::black_box(&out);
+                best[i] = best[i].min(t.elapsed().as_secs_f64());
+            }
+        }
+        let i = (0..levels.len())
+            .min_by(|&a, &b| best[a].total_cmp(&best[b]))
+            .unwrap_or(0);
+        levels[i]
     }
 
     pub fn all() -> [Level; 3] {
