@@ -186,17 +186,16 @@ fn default_out(plan: &Plan, suffix: &str) -> PathBuf {
 pub fn meta(plan: &Plan, replicas: std::ops::Range<u64>) -> Meta {
     let s = &plan.scene;
     Meta {
-        strings: vec![
-            ("flicker_version".into(), crate::VERSION.into()),
-            ("scene".into(), s.resolved.clone()),
-            ("scene_name".into(), s.name.clone()),
-            ("created".into(), crate::io::now_iso8601()),
-            ("model".into(), plan.model.name().into()),
-            ("kinetics".into(), s.dynamics.kinetics.name().into()),
-            ("integrator".into(), plan.integrator.name().into()),
-            ("stepping".into(), plan.stepping.describe().into()),
-            ("overrides".into(), s.overrides.join("\n")),
-        ],
+        strings: [
+            Meta::identity(&s.resolved, &s.name, plan.model.name()),
+            vec![
+                ("kinetics".into(), s.dynamics.kinetics.name().into()),
+                ("integrator".into(), plan.integrator.name().into()),
+                ("stepping".into(), plan.stepping.describe().into()),
+                ("overrides".into(), s.overrides.join("\n")),
+            ],
+        ]
+        .concat(),
         numbers: vec![
             ("dt".into(), s.dynamics.dt),
             ("box_length".into(), s.box_.length),

@@ -3,9 +3,9 @@
 //! bit in every dataset and attribute but the timestamps; checkpoints of another
 //! scene, slice or version, and damaged or foreign files, are refused.
 use crate::common::BIN;
-use crate::common::bits;
+use crate::common::{bits, in_pool, stopped_sessions};
 
-use flicker::checkpoint::{self, Every, signal::Stop};
+use flicker::checkpoint::{self, signal::Stop};
 use flicker::ensemble::{self, Control};
 use flicker::io::h5::Reader;
 use flicker::plan::Plan;
@@ -232,14 +232,6 @@ fn plan(extra: &[&str]) -> Plan {
     Plan::new(scene).unwrap()
 }
 
-fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap()
-        .install(f)
-}
-
 /// Stopped after the first observation of every wave, again and again, each
 /// session with another thread count: the same bits as one run.
 #[test]
@@ -253,31 +245,7 @@ fn many_stops_and_any_thread_counts_give_the_same_bits() {
     );
     let d = dir("inproc");
     let ckpt = d.join("c.checkpoint");
-    let mut loaded = None;
-    let mut sessions = 0;
-    let got = loop {
-        sessions += 1;
-        let stop = Stop::never();
-        // Stop most sessions at once: each goes one observation further.
-        if sessions < 6 {
-            stop.trigger(15);
-        }
-        let control = Control {
-            every: Some(Every::Steps(700)),
-            checkpoint: Some(ckpt.clone()),
-            stop,
-            resume: loaded.as_ref(),
-        };
-        let threads = 1 + sessions % 2;
-        match in_pool(threads, || ensemble::run_with(&p, 0..6, &pb, &control)).unwrap() {
-            Some(out) => break out,
-            None => {
-                let l = checkpoint::read(&ckpt).unwrap();
-                l.check_matches(&p.scene.resolved, &(0..6)).unwrap();
-                loaded = Some(l);
-            }
-        }
-    };
+    let (got, sessions) = stopped_sessions(&p, 0..6, 5, 700, &ckpt);
     assert_eq!(sessions, 6);
     assert_eq!(bits(&got.sections), want);
     // The periodic checkpoints of the last session resume to the same bits too:
@@ -469,26 +437,7 @@ fn tethered_runs_resume_to_the_same_bits() {
         assert!(!want.is_empty());
         let d = dir("tethered");
         let ckpt = d.join("t.checkpoint");
-        let mut loaded = None;
-        let mut sessions = 0;
-        let got = loop {
-            sessions += 1;
-            let stop = Stop::never();
-            if sessions < 4 {
-                stop.trigger(15);
-            }
-            let control = Control {
-                every: Some(Every::Steps(50)),
-                checkpoint: Some(ckpt.clone()),
-                stop,
-                resume: loaded.as_ref(),
-            };
-            let threads = 1 + sessions % 2;
-            match in_pool(threads, || ensemble::run_with(&p, 0..3, &pb, &control)).unwrap() {
-                Some(out) => break out,
-                None => loaded = Some(checkpoint::read(&ckpt).unwrap()),
-            }
-        };
+        let (got, sessions) = stopped_sessions(&p, 0..3, 3, 50, &ckpt);
         assert_eq!(sessions, 4, "{dynamics}");
         assert_eq!(bits(&got.sections), want, "{dynamics}");
         if dynamics.contains("hmc") || dynamics.contains("mala") {

@@ -380,8 +380,7 @@ fn flicker_power_spectrum_four_thirds() {
 /// segment position is not saved.)
 #[test]
 fn two_sheet_checkpoint_resume_is_bit_identical() {
-    use flicker::checkpoint::{self, Every, signal::Stop};
-    use flicker::ensemble::{self, Control};
+    use flicker::ensemble;
     let text = format!(
         "{}\n[observe.flicker]\nevery = 1\nsegment = 16\n",
         scene(
@@ -397,45 +396,16 @@ fn two_sheet_checkpoint_resume_is_bit_identical() {
         .replace("replicas = 2", "replicas = 4")
     );
     let p = plan(&text, &[]);
-    let pool = |n: usize| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .unwrap()
-    };
     let pb = indicatif::ProgressBar::hidden();
     let want = bits(
-        &pool(2)
-            .install(|| ensemble::run(&p, 0..4, &pb))
+        &in_pool(2, || ensemble::run(&p, 0..4, &pb))
             .unwrap()
             .sections,
     );
     let d = std::env::temp_dir().join(format!("flicker-two-sheet-ckpt-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     let ckpt = d.join("c.checkpoint");
-    let mut loaded = None;
-    let mut sessions = 0;
-    let got = loop {
-        sessions += 1;
-        let stop = Stop::never();
-        if sessions < 5 {
-            stop.trigger(7);
-        }
-        let control = Control {
-            every: Some(Every::Steps(200)),
-            checkpoint: Some(ckpt.clone()),
-            stop,
-            resume: loaded.as_ref(),
-        };
-        let threads = 1 + sessions % 2;
-        match pool(threads)
-            .install(|| ensemble::run_with(&p, 0..4, &pb, &control))
-            .unwrap()
-        {
-            Some(out) => break out,
-            None => loaded = Some(checkpoint::read(&ckpt).unwrap()),
-        }
-    };
+    let (got, sessions) = stopped_sessions(&p, 0..4, 4, 200, &ckpt);
     std::fs::remove_dir_all(&d).ok();
     assert_eq!(sessions, 5);
     let got = bits(&got.sections);

@@ -122,16 +122,15 @@ fn describe(s: &CylinderScene, modes: &[Mode]) -> String {
 
 fn meta(s: &CylinderScene) -> Meta {
     Meta {
-        strings: vec![
-            ("flicker_version".into(), crate::VERSION.into()),
-            ("scene".into(), s.resolved.clone()),
-            ("scene_name".into(), s.name.clone()),
-            ("created".into(), crate::io::now_iso8601()),
-            ("model".into(), "cylinder".into()),
-            ("kinetics".into(), "rouse".into()),
-            ("integrator".into(), "exact".into()),
-            ("overrides".into(), s.overrides.join("\n")),
-        ],
+        strings: [
+            Meta::identity(&s.resolved, &s.name, "cylinder"),
+            vec![
+                ("kinetics".into(), "rouse".into()),
+                ("integrator".into(), "exact".into()),
+                ("overrides".into(), s.overrides.join("\n")),
+            ],
+        ]
+        .concat(),
         numbers: vec![
             ("dt".into(), s.dt),
             ("kT".into(), s.kt),

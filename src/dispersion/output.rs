@@ -65,14 +65,11 @@ fn meta(s: &DispersionScene) -> Meta {
         }
     }
     Meta {
-        strings: vec![
-            ("flicker_version".into(), crate::VERSION.into()),
-            ("scene".into(), s.resolved.clone()),
-            ("scene_name".into(), s.name.clone()),
-            ("created".into(), crate::io::now_iso8601()),
-            ("model".into(), s.membrane.model.name().into()),
-            ("overrides".into(), s.overrides.join("\n")),
-        ],
+        strings: [
+            Meta::identity(&s.resolved, &s.name, s.membrane.model.name()),
+            vec![("overrides".into(), s.overrides.join("\n"))],
+        ]
+        .concat(),
         numbers,
         integers: vec![("points".into(), s.points as u64)],
     }

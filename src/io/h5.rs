@@ -14,6 +14,21 @@ pub struct Meta {
     pub integers: Vec<(String, u64)>,
 }
 
+impl Meta {
+    /// The root strings every flicker file starts with (version, resolved scene,
+    /// scene name, creation time, model), so `flicker merge` and readers find
+    /// them under the same names whatever command wrote the file.
+    pub fn identity(resolved: &str, name: &str, model: &str) -> Vec<(String, String)> {
+        vec![
+            ("flicker_version".into(), crate::VERSION.into()),
+            ("scene".into(), resolved.into()),
+            ("scene_name".into(), name.into()),
+            ("created".into(), crate::io::now_iso8601()),
+            ("model".into(), model.into()),
+        ]
+    }
+}
+
 fn h5err(path: &Path) -> impl Fn(rust_hdf5::error::Hdf5Error) -> Error + '_ {
     move |e| Error::runtime(format!("{}: HDF5 write failed: {e}", path.display()))
 }

@@ -147,3 +147,56 @@ pub fn bits(secs: &[Section]) -> Vec<(String, Vec<u64>)> {
     }
     out
 }
+
+/// `f` on a rayon pool of `threads` threads.
+pub fn in_pool<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+/// Replicas `reps` of `p` run in sessions that checkpoint every `every` steps
+/// to `ckpt`: the first `stops` sessions are stopped (as by SIGTERM) and each
+/// next one resumes from the checkpoint left, alternating 1 and 2 threads.
+/// Returns the result and the number of sessions it took.
+pub fn stopped_sessions(
+    p: &Plan,
+    reps: std::ops::Range<u64>,
+    stops: usize,
+    every: u64,
+    ckpt: &std::path::Path,
+) -> (flicker::ensemble::Outcome, usize) {
+    use flicker::checkpoint::{self, Every, signal::Stop};
+    use flicker::ensemble::Control;
+    let pb = ProgressBar::hidden();
+    let mut loaded = None;
+    let mut sessions = 0;
+    loop {
+        sessions += 1;
+        let stop = Stop::never();
+        if sessions <= stops {
+            stop.trigger(15);
+        }
+        let control = Control {
+            every: Some(Every::Steps(every)),
+            checkpoint: Some(ckpt.to_path_buf()),
+            stop,
+            resume: loaded.as_ref(),
+        };
+        let threads = 1 + sessions % 2;
+        match in_pool(threads, || {
+            ensemble::run_with(p, reps.clone(), &pb, &control)
+        })
+        .unwrap()
+        {
+            Some(out) => return (out, sessions),
+            None => {
+                let l = checkpoint::read(ckpt).unwrap();
+                l.check_matches(&p.scene.resolved, &reps).unwrap();
+                loaded = Some(l);
+            }
+        }
+    }
+}
