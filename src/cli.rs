@@ -112,7 +112,29 @@ pub fn execute(cli: Cli) -> Result<()> {
             resume,
             allow_unstable,
         } => with_pool(scene.threads, || {
-            if crate::scene::cylinder::is_cylinder(&scene.scene, &scene.set)? {
+            let cylinder = crate::scene::cylinder::is_cylinder(&scene.scene, &scene.set)?;
+            let area = !cylinder && crate::scene::area::is_area(&scene.scene, &scene.set)?;
+            if cylinder || area {
+                refuse_slices_and_checkpoints(
+                    if cylinder {
+                        "membrane.model = \"cylinder\""
+                    } else {
+                        "membrane.area_constraint"
+                    },
+                    &replicas,
+                    &checkpoint,
+                    &resume,
+                )?;
+            }
+            if area {
+                if allow_unstable {
+                    return Err(Error::input(
+                        "--allow-unstable: only for membrane.model = \"cylinder\"",
+                    ));
+                }
+                return crate::area::run(&scene.scene, &scene.set, out, force, quiet);
+            }
+            if cylinder {
                 return crate::cylinder::run(
                     &scene.scene,
                     &scene.set,
@@ -147,6 +169,9 @@ pub fn execute(cli: Cli) -> Result<()> {
             if crate::scene::cylinder::is_cylinder(&scene.scene, &scene.set)? {
                 return crate::cylinder::check(&scene.scene, &scene.set);
             }
+            if crate::scene::area::is_area(&scene.scene, &scene.set)? {
+                return crate::area::check(&scene.scene, &scene.set);
+            }
             let plan = load_plan(&scene)?;
             print!("{}", plan.describe(rayon::current_num_threads()));
             Ok(())
@@ -158,6 +183,28 @@ pub fn execute(cli: Cli) -> Result<()> {
         Command::Tradeoff(t) => with_pool(t.scene.threads, || crate::tradeoff::command(&t)),
         Command::Dispersion(d) => crate::dispersion::command(&d),
     }
+}
+
+/// The cylinder and area-constraint paths run their whole ensemble in one go (seconds
+/// to minutes): no `--replicas` slices, no checkpoints. Refused, not ignored.
+fn refuse_slices_and_checkpoints(
+    what: &str,
+    replicas: &Option<String>,
+    checkpoint: &Option<PathBuf>,
+    resume: &Option<PathBuf>,
+) -> Result<()> {
+    let flag = if replicas.is_some() {
+        "--replicas"
+    } else if checkpoint.is_some() {
+        "--checkpoint"
+    } else if resume.is_some() {
+        "--resume"
+    } else {
+        return Ok(());
+    };
+    Err(Error::input(format!(
+        "{flag}: not supported for {what} scenes (they run the whole ensemble in one go, without slices or checkpoints; run without {flag})"
+    )))
 }
 
 fn with_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
@@ -364,6 +411,9 @@ pub fn write_figure(plan: &Plan, sections: &[crate::observe::Section], h5: &Path
 fn theory(a: &SceneArgs, out: Option<PathBuf>, force: bool) -> Result<()> {
     if crate::scene::cylinder::is_cylinder(&a.scene, &a.set)? {
         return crate::cylinder::theory_command(&a.scene, &a.set, out, force);
+    }
+    if crate::scene::area::is_area(&a.scene, &a.set)? {
+        return crate::area::theory_command(&a.scene, &a.set, out, force);
     }
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, "-theory"));

@@ -4,6 +4,7 @@
 //! integrator, observers) -> [`ensemble::run`] over replicas -> reduced
 //! [`observe::Section`]s -> HDF5 ([`io::h5`]) and the summary ([`report`]).
 
+pub mod area;
 pub mod checkpoint;
 pub mod cli;
 pub mod cylinder;

@@ -9,6 +9,7 @@ use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
 use toml::{Table, Value};
 
+pub mod area;
 pub mod cylinder;
 
 /// Which membrane model the scene asks for.
@@ -462,6 +463,14 @@ const SCHEMA: &[&str] = &[
     "cylinder.length",
     "cylinder.max_n",
     "cylinder.max_m",
+    // membrane.area_constraint scenes only (src/scene/area.rs)
+    "membrane.area_constraint",
+    "membrane.excess_area",
+    "dynamics.noise",
+    "dynamics.dt_relative",
+    "run.bump_width",
+    "run.bump_height",
+    "observe.bump.every",
 ];
 
 /// A key as it appears in a dotted path: bare if it can be, else quoted and
@@ -948,6 +957,28 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
                 r.at(k)
             )));
         }
+    }
+    // Keys of the area-constraint path (src/scene/area.rs): `flicker run | check |
+    // theory` send scenes naming membrane.area_constraint there before this reader.
+    if r.lookup("membrane.area_constraint").is_some() {
+        return Err(Error::input(format!(
+            "{}: membrane.area_constraint scenes are taken by flicker run, check and theory only",
+            r.at("membrane.area_constraint")
+        )));
+    }
+    for k in area::KEYS.iter().chain(&["observe.bump"]) {
+        if r.lookup(k).is_some() {
+            return Err(Error::input(format!(
+                "{}: {k} is only used with membrane.area_constraint (true: area constrained, false: fixed tension)",
+                r.at(k)
+            )));
+        }
+    }
+    if matches!(r.lookup("run.initial"), Some(Value::String(s)) if s == "gaussian-bump") {
+        return Err(Error::input(format!(
+            "{}: run.initial = \"gaussian-bump\" is only used with membrane.area_constraint (true or false) and dynamics.noise = false",
+            r.at("run.initial")
+        )));
     }
     // Each model adds its name here and a ModelKind.
     let model = match r.choice(

@@ -1339,3 +1339,168 @@ fn bad_cylinder_scenes_exit_2_with_one_line() {
         "tests/bad_scenes/cylinder/ and CYLINDER_CASES differ"
     );
 }
+
+/// Area-constraint scenes (tests/bad_scenes/area/, `membrane.area_constraint`), and
+/// planar scenes that borrow their keys: (file, key named, one more substring).
+const AREA_CASES: &[(&str, &str, &str)] = &[
+    (
+        "area_constraint_string.toml",
+        "membrane.area_constraint = \"yes\"",
+        "true or false",
+    ),
+    (
+        "excess_area_zero.toml",
+        "membrane.excess_area = 0.0",
+        "a number in (0, 1]",
+    ),
+    (
+        "excess_area_missing.toml",
+        "missing key membrane.excess_area",
+        "in (0, 1]",
+    ),
+    (
+        "excess_area_deterministic.toml",
+        "membrane.excess_area is only used by a stochastic fixed-area run",
+        "excess_area_deterministic.toml:5:",
+    ),
+    (
+        "noise_string.toml",
+        "dynamics.noise = \"off\"",
+        "true or false",
+    ),
+    (
+        "dt_relative_negative.toml",
+        "dynamics.dt_relative = -0.01",
+        "a number in (0, 0.1]",
+    ),
+    (
+        "dt_relative_with_noise.toml",
+        "dynamics.dt_relative is only used with dynamics.noise = false",
+        "dt_relative_with_noise.toml:15:",
+    ),
+    (
+        "bump_width_missing.toml",
+        "missing key run.bump_width",
+        "bump width",
+    ),
+    (
+        "bump_width_too_large.toml",
+        "run.bump_width = 5.0",
+        "box.length/8",
+    ),
+    (
+        "bump_height_negative.toml",
+        "run.bump_height = -0.1",
+        "a finite number > 0",
+    ),
+    (
+        "bump_every_zero.toml",
+        "observe.bump.every = 0",
+        "an integer in [1, 10]",
+    ),
+    (
+        "tension_with_constraint.toml",
+        "membrane.tension is not used with membrane.area_constraint = true",
+        "tension_with_constraint.toml:5:",
+    ),
+    (
+        "tension_unstable.toml",
+        "membrane.tension = -1.0",
+        "physically unstable",
+    ),
+    (
+        "initial_equilibrium_deterministic.toml",
+        "run.initial = \"equilibrium\"",
+        "\"gaussian-bump\" with dynamics.noise = false",
+    ),
+    (
+        "replicas_deterministic.toml",
+        "run.replicas = 4",
+        "1 with dynamics.noise = false",
+    ),
+    (
+        "stochastic_no_spectrum.toml",
+        "needs [observe.spectrum]",
+        "stochastic",
+    ),
+    (
+        "spectrum_on_deterministic.toml",
+        "observe.spectrum is only used with dynamics.noise = true",
+        "spectrum_on_deterministic.toml:22:",
+    ),
+    (
+        "model_director.toml",
+        "membrane.model = \"director\"",
+        "one of \"elastic-surface\"",
+    ),
+    (
+        "correlation_on_area.toml",
+        "observe.correlation is not used by an area-constraint scene",
+        "correlation_on_area.toml:23:",
+    ),
+    (
+        "zimm_no_viscosity.toml",
+        "missing key dynamics.viscosity",
+        "kinetics = \"zimm\"",
+    ),
+    (
+        "checkpoint_on_area.toml",
+        "run.checkpoint_every is not used by an area-constraint scene",
+        "checkpoint_on_area.toml:18:",
+    ),
+    (
+        "bump_on_planar.toml",
+        "run.initial = \"gaussian-bump\" is only used with membrane.area_constraint",
+        "bump_on_planar.toml:16:",
+    ),
+    (
+        "bump_width_on_planar.toml",
+        "run.bump_width is only used with membrane.area_constraint",
+        "bump_width_on_planar.toml:17:",
+    ),
+];
+
+#[test]
+fn bad_area_scenes_exit_2_with_one_line() {
+    let dir = temp_dir("area");
+    let mut failures = Vec::new();
+    for &(file, key, extra) in AREA_CASES {
+        let path = scene_path("area").join(file);
+        let out_file = dir.join(file.replace(".toml", ".h5"));
+        for cmd in ["run", "check"] {
+            let out = if cmd == "check" {
+                flicker(&[cmd, path.to_str().unwrap()])
+            } else {
+                flicker(&[
+                    cmd,
+                    path.to_str().unwrap(),
+                    "--out",
+                    out_file.to_str().unwrap(),
+                ])
+            };
+            let p = problems(&out, 2, &[file, key, extra]);
+            if out_file.exists() {
+                failures.push(format!("{file}: output file created"));
+            }
+            failures.extend(p.into_iter().map(|m| format!("{file} (area {cmd}): {m}")));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        failures.is_empty(),
+        "{} problems:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+    let mut listed: Vec<&str> = AREA_CASES.iter().map(|c| c.0).collect();
+    listed.sort_unstable();
+    let mut files: Vec<String> = std::fs::read_dir(scene_path("area"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort_unstable();
+    assert_eq!(
+        files, listed,
+        "tests/bad_scenes/area/ and AREA_CASES differ"
+    );
+}

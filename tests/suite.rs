@@ -6,6 +6,8 @@
 #[path = "common/mod.rs"]
 mod common;
 
+#[path = "area_constraint.rs"]
+mod area_constraint;
 #[path = "bad_input.rs"]
 mod bad_input;
 #[path = "checkpoint.rs"]
