@@ -270,12 +270,24 @@ every = 10
         wh2.abs() < 4.0,
         "fixed tension vs kT/E: chi2 {c2:.1} for {k2} bins (rms z {rms2:.2})"
     );
-    let (s1, e1) = (data(sp, "S")[0], data(sp, "S_err")[0]);
-    let (s2, e2) = (data(fsp, "S")[0], data(fsp, "S_err")[0]);
-    let zd = (s1 - s2) / e1.hypot(e2);
+    // Run against run: the measured differences agree with the predicted ones
+    // (exact fixed-area minus fixed-tension theory) and are not zero. The lowest bins
+    // alone do not resolve it (the fixed-tension run's q_min error is ~3 %); the stiff
+    // bins, with 0.1-0.5 % errors in both runs, do.
+    let (sa, ea) = (data(sp, "S"), data(sp, "S_err"));
+    let (ta, tf) = (data(sp, "S_theory"), data(sp, "S_fixed_tension"));
+    let (sb, eb) = (data(fsp, "S"), data(fsp, "S_err"));
+    let zd: Vec<f64> = (0..sa.len())
+        .map(|i| ((sa[i] - sb[i]) - (ta[i] - tf[i])) / ea[i].hypot(eb[i]))
+        .collect();
+    let z0: Vec<f64> = (0..sa.len())
+        .map(|i| (sa[i] - sb[i]) / ea[i].hypot(eb[i]))
+        .collect();
+    let (kd, cd, _, whd) = chi2(&zd);
+    let (_, c0, _, wh0) = chi2(&z0);
     assert!(
-        zd < -4.0,
-        "lowest bin: fixed area {s1:e} vs fixed tension {s2:e}, z = {zd:.2}"
+        whd.abs() < 4.0 && wh0 > 4.0,
+        "fixed area minus fixed tension: chi2 {cd:.1} for {kd} bins against the predicted difference (WH {whd:.2}), {c0:.1} against none (WH {wh0:.2})"
     );
 }
 
