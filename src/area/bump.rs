@@ -49,8 +49,8 @@ pub fn exponent(t: &[f64], l: &[f64]) -> Vec<f64> {
 }
 
 /// The continuum (infinite plane) problem of the same bump, written from Foltin's
-/// eq. 32 with the kinetics inside: |h_k(t)|^2 = |h_k(0)|^2 exp(-2 Lambda(k) (kappa k^4 t
-/// + k^2 S(t))), S(t) = int_0^t sigma, sigma = -kappa int Lambda k^7 |h|^2 / int Lambda k^5 |h|^2
+/// eq. 32 with the kinetics inside: |h_k(t)|^2 = |h_k(0)|^2 exp(-2 Lambda(k) (kappa k^4 t +
+/// k^2 S(t))), S(t) = int_0^t sigma, sigma = -kappa int Lambda k^7 |h|^2 / int Lambda k^5 |h|^2
 /// (the radial moments of the kinetics-weighted eq. 31), or S = sigma t at a fixed
 /// tension. Radial Simpson quadrature; S(t) by RK4 on the run's own time grid.
 pub struct Continuum {

@@ -91,7 +91,7 @@ pub fn replica(st: &Setup, rep: u64) -> Replica {
         if let Some(a0) = st.alpha0 {
             out.area_dev = out.area_dev.max((excess_area(sh, &h) / a0 - 1.0).abs());
         }
-        if step >= st.equilibration && (step - st.equilibration + 1) % st.every == 0 {
+        if step >= st.equilibration && (step - st.equilibration + 1).is_multiple_of(st.every) {
             for (j, x) in h.iter().enumerate() {
                 out.s[j] += (x.0 * x.0 + x.1 * x.1) / sh.area;
             }

@@ -47,7 +47,7 @@ fn observation_times(s: &AreaScene) -> Vec<f64> {
     let mut out = vec![];
     for (k, d) in schedule(s).iter().enumerate() {
         t += d;
-        if (k as u64 + 1) % s.bump_every == 0 {
+        if (k as u64 + 1).is_multiple_of(s.bump_every) {
             out.push(t);
         }
     }
@@ -118,7 +118,7 @@ pub fn run_bump(s: &AreaScene) -> Section {
         t += dt;
         let a = excess_area(&sh, &h);
         dev = dev.max((a / alpha0 - 1.0).abs());
-        if (k as u64 + 1) % s.bump_every == 0 {
+        if (k as u64 + 1).is_multiple_of(s.bump_every) {
             rec[0].push(t);
             rec[1].push(bump::length(&sh, &h));
             rec[2].push(sigma);

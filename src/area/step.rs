@@ -218,7 +218,8 @@ pub fn solve_sigma(
             return (s, evals);
         }
         let next = s - fs / dfs;
-        if !(dfs < 0.0) || !next.is_finite() {
+        // Stop where F is not decreasing (or is NaN): only possible with noise.
+        if dfs.partial_cmp(&0.0) != Some(std::cmp::Ordering::Less) || !next.is_finite() {
             break;
         }
         if (next - s).abs() <= 1e-15 * s.abs() {
