@@ -173,7 +173,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "unknown_key_typo.toml",
         "unknown key membrane.kapa",
-        "known in [membrane]: area_conservation, kT, kappa, ",
+        "known in [membrane]: area_conservation, area_constraint, excess_area, kT, kappa, ",
     ),
     (
         "unknown_key_extra.toml",
