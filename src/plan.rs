@@ -424,8 +424,39 @@ impl Plan {
             let corr = |k: usize, t: f64| m.correlation_theory(c, c, ms.q[k], t, &kinetics);
             let f = factor_for(sc.every);
             let slowest_factor = (0..ms.len()).map(&f).fold(0.0, f64::max);
-            observers.push(Box::new(crate::observe::scattering::ScatteringSpec::new(
-                c,
+            use crate::model::frey_nelson;
+            use crate::observe::scattering::{FreyNelson, Projection, ScatteringSpec};
+            let tethered = scene.membrane.model == crate::scene::ModelKind::Tethered;
+            // The rate range of the probed fields sets the default fit window.
+            let range = |comps: &[usize]| {
+                let mut r = (f64::INFINITY, 0.0f64);
+                for op in ops.iter().filter(|o| comps.contains(&o.comps[0])) {
+                    for (m, &g) in op.rates.iter().enumerate() {
+                        if ms.q[m] > 0.0 {
+                            r = (r.0.min(g), r.1.max(g));
+                        }
+                    }
+                }
+                r
+            };
+            let fn_exponents = |inplane: bool, ks: &[f64]| {
+                let y = frey_nelson::mobility_exponent(&kinetics)?;
+                let (harmonic, anomalous) =
+                    frey_nelson::exponents(inplane, y, frey_nelson::ETA_B_SCSA);
+                let t = scene.membrane.tethered?;
+                Some(FreyNelson {
+                    harmonic,
+                    anomalous,
+                    eta_b: frey_nelson::ETA_B_SCSA,
+                    power: inplane.then(|| {
+                        ks.iter()
+                            .map(|&k| frey_nelson::inplane_power(k, kt, t.mu, t.lambda, y))
+                            .collect()
+                    }),
+                })
+            };
+            let mut normal = ScatteringSpec::new(
+                Projection::Normal(c),
                 sc.k.clone(),
                 sc.every,
                 sc.max_lag as usize,
@@ -433,11 +464,43 @@ impl Plan {
                 &ms,
                 corr,
                 m.msd_asymptote(&kinetics),
-                (slowest.0, stiffest.0),
+                if tethered {
+                    range(&[c])
+                } else {
+                    (slowest.0, stiffest.0)
+                },
                 (sc.fit_t_min, sc.fit_t_max),
                 slowest_factor,
                 n_obs,
-            )));
+            );
+            if tethered {
+                normal.frey_nelson = fn_exponents(false, &sc.k);
+            }
+            observers.push(Box::new(normal));
+            if let Some(ki) = &sc.k_inplane {
+                // Components 1, 2 of the tethered model are u_L, u_T; the in-plane
+                // MSD is half the sum of their displacements (averaged over k along x, y).
+                let corr = |k: usize, t: f64| {
+                    0.5 * (m.correlation_theory(1, 1, ms.q[k], t, &kinetics)
+                        + m.correlation_theory(2, 2, ms.q[k], t, &kinetics))
+                };
+                let mut inplane = ScatteringSpec::new(
+                    Projection::InPlane(1, 2),
+                    ki.clone(),
+                    sc.every,
+                    sc.max_lag as usize,
+                    dt,
+                    &ms,
+                    corr,
+                    None,
+                    range(&[1, 2]),
+                    (sc.fit_t_min, sc.fit_t_max),
+                    slowest_factor,
+                    n_obs,
+                );
+                inplane.frey_nelson = fn_exponents(true, ki);
+                observers.push(Box::new(inplane));
+            }
         }
         if let Some(rs) = &scene.observe.response {
             let bins_kind = scene

@@ -243,6 +243,8 @@ pub struct MsdSpec {
 #[derive(Clone, Debug, PartialEq)]
 pub struct ScatteringSpec {
     pub k: Vec<f64>,
+    /// In-plane momentum transfers (tethered model: phonons u in real space).
+    pub k_inplane: Option<Vec<f64>>,
     pub every: u64,
     pub max_lag: u64,
     /// Stretched-exponential fit window; None: chosen from the relaxation rates.
@@ -441,6 +443,7 @@ const SCHEMA: &[&str] = &[
     "observe.msd.every",
     "observe.msd.max_lag",
     "observe.scattering.k",
+    "observe.scattering.k_inplane",
     "observe.scattering.every",
     "observe.scattering.max_lag",
     "observe.scattering.fit_t_min",
@@ -1256,6 +1259,22 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             64,
             "momentum transfers along the normal, 1/length",
         )?;
+        let k_inplane = if r.get("observe.scattering.k_inplane").is_some() {
+            if model != ModelKind::Tethered {
+                return Err(Error::input(format!(
+                    "{}: observe.scattering.k_inplane is only used by membrane.model = \"tethered\" (this scene's model is \"{}\"; its in-plane motion is not modelled)",
+                    r.at("observe.scattering.k_inplane"),
+                    model.name()
+                )));
+            }
+            Some(r.positive_list(
+                "observe.scattering.k_inplane",
+                64,
+                "in-plane momentum transfers, 1/length",
+            )?)
+        } else {
+            None
+        };
         let (every, max_lag) = r.lagged("observe.scattering", steps)?;
         let fit_t_min = r.f64_opt("observe.scattering.fit_t_min", Range::Positive)?;
         let fit_t_max = r.f64_opt("observe.scattering.fit_t_max", Range::Positive)?;
@@ -1271,6 +1290,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         }
         Some(ScatteringSpec {
             k,
+            k_inplane,
             every,
             max_lag,
             fit_t_min,
@@ -2117,6 +2137,10 @@ pub fn resolved_toml(s: &Scene) -> String {
             sc.every,
             sc.max_lag
         );
+        if let Some(ki) = &sc.k_inplane {
+            let ks: Vec<String> = ki.iter().map(|k| format!("{k:e}")).collect();
+            out += &format!("k_inplane = [{}]\n", ks.join(", "));
+        }
         if let Some(t) = sc.fit_t_min {
             out += &format!("fit_t_min = {t:e}\n");
         }

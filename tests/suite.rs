@@ -36,6 +36,8 @@ mod scattering;
 mod split_merge;
 #[path = "tethered.rs"]
 mod tethered;
+#[path = "tethered_dynamics.rs"]
+mod tethered_dynamics;
 #[path = "tradeoff.rs"]
 mod tradeoff;
 #[path = "two_sheet.rs"]

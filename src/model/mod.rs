@@ -5,6 +5,7 @@
 
 pub mod director;
 pub mod elastic_surface;
+pub mod frey_nelson;
 pub mod tethered;
 pub mod two_sheet;
 

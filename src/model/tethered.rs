@@ -203,6 +203,15 @@ impl Model for Tethered {
     fn correlation_theory(&self, a: usize, _b: usize, q: f64, t: f64, kin: &Kinetics) -> f64 {
         self.spectrum_theory(a, q) * (-self.rates_theory(a, q, kin)[0] * t).exp()
     }
+    /// Harmonic limit (q >> q_th): the tensionless Helfrich height MSD.
+    fn msd_asymptote(&self, kin: &Kinetics) -> Option<(f64, f64)> {
+        let helfrich = super::elastic_surface::ElasticSurface {
+            kappa: self.kappa,
+            tension: self.tension,
+            kt: self.kt,
+        };
+        helfrich.msd_asymptote(kin)
+    }
     /// Lattice sum of the discrete model up to n = 96 (exact at one loop),
     /// the continuum 3 kT Y q^2/(16 pi kappa) beyond; zero outside the disc.
     fn height_self_energy(&self, ms: &ModeSet, m: usize) -> Option<f64> {

@@ -3,6 +3,11 @@
 //! real-space field), time origins and replicas; next to it the Gaussian
 //! prediction exp(-k^2 <dh^2(t)>/2) from the MSD measured in the same samples and
 //! from theory, and a stretched-exponential fit exp(-(Gamma t)^alpha).
+//!
+//! For the tethered sheet also k in the plane (`/scattering_inplane`):
+//! S(k,t) = <exp(i k.(u(x,t) - u(x,0)))> from the phonons u in real space, k along
+//! x and along y averaged (the sheet is isotropic), with a power-law fit t^-p
+//! beside the stretched exponential (the harmonic in-plane decay is algebraic).
 
 use super::msd::{Window, displacement};
 use super::{
@@ -15,8 +20,30 @@ use crate::integrate::Fields;
 use crate::realspace::{Plans, ToReal};
 use num_complex::Complex64;
 
+/// Which displacement the momentum transfer probes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Projection {
+    /// Along the normal: the height, this component.
+    Normal(usize),
+    /// In the plane (x and y, averaged): the phonon components (u_L, u_T).
+    InPlane(usize, usize),
+}
+
+/// Frey–Nelson's stretching exponent next to the fit (model/frey_nelson.rs).
+#[derive(Clone, Debug)]
+pub struct FreyNelson {
+    /// Harmonic sheet (zeta = 1, w = 0).
+    pub harmonic: f64,
+    /// Anomalous regime at `eta_b`.
+    pub anomalous: f64,
+    pub eta_b: f64,
+    /// In-plane only: the harmonic algebraic exponent p per k (S ~ t^-p).
+    pub power: Option<Vec<f64>>,
+}
+
 pub struct ScatteringSpec {
-    pub component: usize,
+    pub projection: Projection,
+    pub frey_nelson: Option<FreyNelson>,
     pub k: Vec<f64>,
     pub every: u64,
     pub max_lag: usize,
@@ -39,7 +66,7 @@ pub struct ScatteringSpec {
 impl ScatteringSpec {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
-        component: usize,
+        projection: Projection,
         k: Vec<f64>,
         every: u64,
         max_lag: usize,
@@ -79,7 +106,8 @@ impl ScatteringSpec {
         let block_len =
             block_len_for(factor * factor, samples, 256).max((4 * nl).min(samples.max(1)));
         ScatteringSpec {
-            component,
+            projection,
+            frey_nelson: None,
             k,
             every,
             max_lag,
@@ -132,6 +160,51 @@ impl ScatteringSpec {
         (alpha, (intercept / alpha).exp())
     }
 
+    /// Fit ln S = -p ln t + c over the same lags as [`Self::fit`]: the exponent p
+    /// of an algebraic decay S ~ t^-p.
+    fn fit_power(&self, s: &[f64], s_ref: &[f64]) -> f64 {
+        let (mut xs, mut ys) = (Vec::new(), Vec::new());
+        for l in self.fit_lags() {
+            if s_ref[l] >= 0.02 && s_ref[l] <= 0.98 && s[l] > 0.0 {
+                xs.push((l as f64 * self.dt_lag).ln());
+                ys.push(s[l].ln());
+            }
+        }
+        if xs.len() < 2 {
+            return f64::NAN;
+        }
+        let n = xs.len() as f64;
+        let (mx, my) = (xs.iter().sum::<f64>() / n, ys.iter().sum::<f64>() / n);
+        let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+        let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+        -sxy / sxx
+    }
+
+    fn inplane(&self) -> bool {
+        matches!(self.projection, Projection::InPlane(..))
+    }
+
+    fn group(&self) -> &'static str {
+        if self.inplane() {
+            "scattering_inplane"
+        } else {
+            "scattering"
+        }
+    }
+
+    /// Grid average of the squared displacement along k (in-plane: averaged over
+    /// k along x and y, i.e. half of |du|^2 = |du_L|^2 + |du_T|^2 per mode).
+    fn msd_now(&self, x: &Fields, origin: &[Complex64]) -> f64 {
+        let n = self.ms.len();
+        match self.projection {
+            Projection::Normal(c) => displacement(&x.c[c], &origin[..n], &self.weights),
+            Projection::InPlane(l, t) => {
+                0.5 * (displacement(&x.c[l], &origin[..n], &self.weights)
+                    + displacement(&x.c[t], &origin[n..], &self.weights))
+            }
+        }
+    }
+
     fn s_theory(&self, ik: usize) -> Vec<f64> {
         let k = self.k[ik];
         self.msd_theory
@@ -149,7 +222,10 @@ struct ScatteringAcc<'a> {
     spec: &'a ScatteringSpec,
     series: SeriesSet,
     fft: ToReal,
+    /// The displacement along k in real space (in-plane: u_x then u_y).
     h: Vec<f64>,
+    /// In-plane: packed u_x, u_y from u_L, u_T.
+    uxy: [Vec<Complex64>; 2],
     /// Phase fields e^{i k h(x)} now, and at the current window's time origin.
     now: Vec<Vec<Complex64>>,
     origin: Vec<Vec<Complex64>>,
@@ -166,8 +242,30 @@ impl Accumulator for ScatteringAcc<'_> {
         let spec = self.spec;
         let nl = spec.lags();
         let nk = spec.k.len();
-        let field = &x.c[spec.component];
-        self.fft.transform(&spec.ms, field, &mut self.h);
+        let npts = spec.ms.n * spec.ms.n;
+        match spec.projection {
+            Projection::Normal(c) => {
+                self.fft.transform(&spec.ms, &x.c[c], &mut self.h);
+            }
+            Projection::InPlane(lc, tc) => {
+                // u_q = u_L qhat + u_T (zhat x qhat) (the q = 0 translation is pinned).
+                let [ux, uy] = &mut self.uxy;
+                for m in 0..spec.ms.len() {
+                    let q = spec.ms.q[m];
+                    let (cx, cy) = if q > 0.0 {
+                        (spec.ms.qx[m] / q, spec.ms.qy[m] / q)
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    let (ul, ut) = (x.c[lc][m], x.c[tc][m]);
+                    ux[m] = ul * cx - ut * cy;
+                    uy[m] = ul * cy + ut * cx;
+                }
+                let (hx, hy) = self.h.split_at_mut(npts);
+                self.fft.transform(&spec.ms, &self.uxy[0], hx);
+                self.fft.transform(&spec.ms, &self.uxy[1], hy);
+            }
+        }
         for (ik, &k) in spec.k.iter().enumerate() {
             for (p, &h) in self.now[ik].iter_mut().zip(&self.h) {
                 let (s, c) = (k * h).sin_cos();
@@ -177,7 +275,14 @@ impl Accumulator for ScatteringAcc<'_> {
         let l = self.window.lag();
         if l == 0 {
             std::mem::swap(&mut self.origin, &mut self.now);
-            self.origin_modes.copy_from_slice(field);
+            let n = spec.ms.len();
+            match spec.projection {
+                Projection::Normal(c) => self.origin_modes.copy_from_slice(&x.c[c]),
+                Projection::InPlane(lc, tc) => {
+                    self.origin_modes[..n].copy_from_slice(&x.c[lc]);
+                    self.origin_modes[n..].copy_from_slice(&x.c[tc]);
+                }
+            }
             for ik in 0..nk {
                 self.buf[ik * nl] = 1.0;
             }
@@ -192,7 +297,7 @@ impl Accumulator for ScatteringAcc<'_> {
                     .sum();
                 self.buf[ik * nl + l] = s / npts;
             }
-            self.buf[nk * nl + l] = displacement(field, &self.origin_modes, &spec.weights);
+            self.buf[nk * nl + l] = spec.msd_now(x, &self.origin_modes);
         }
         if self.window.advance(spec.max_lag) {
             self.series.parts[0].push(&self.buf);
@@ -224,7 +329,7 @@ impl Accumulator for ScatteringAcc<'_> {
 
 impl ObserverSpec for ScatteringSpec {
     fn name(&self) -> &'static str {
-        "scattering"
+        self.group()
     }
     fn every(&self) -> u64 {
         self.every
@@ -233,17 +338,21 @@ impl ObserverSpec for ScatteringSpec {
         true
     }
     fn start(&self) -> Box<dyn Accumulator + '_> {
-        let npts = self.ms.n * self.ms.n;
+        let dirs = if self.inplane() { 2 } else { 1 };
+        let npts = dirs * self.ms.n * self.ms.n;
         let nl = self.lags();
         let nk = self.k.len();
+        let z = Complex64::new(0.0, 0.0);
+        let packed = if self.inplane() { self.ms.len() } else { 0 };
         Box::new(ScatteringAcc {
             spec: self,
             series: self.empty(),
             fft: ToReal::new(&self.plans),
             h: vec![0.0; npts],
-            now: vec![vec![Complex64::new(0.0, 0.0); npts]; nk],
-            origin: vec![vec![Complex64::new(0.0, 0.0); npts]; nk],
-            origin_modes: vec![Complex64::new(0.0, 0.0); self.ms.len()],
+            uxy: [vec![z; packed], vec![z; packed]],
+            now: vec![vec![z; npts]; nk],
+            origin: vec![vec![z; npts]; nk],
+            origin_modes: vec![z; dirs * self.ms.len()],
             window: Window::default(),
             buf: vec![0.0; (nk + 1) * nl],
         })
@@ -285,7 +394,20 @@ impl ObserverSpec for ScatteringSpec {
         let (alpha_err, gamma_err): (Vec<f64>, Vec<f64>) = (0..nk)
             .map(|ik| (fit_err[2 * ik], fit_err[2 * ik + 1]))
             .unzip();
+        let power = self.inplane().then(|| {
+            part.jackknife(|m: &[f64]| -> Vec<f64> {
+                (0..nk)
+                    .map(|ik| self.fit_power(&m[ik * nl..(ik + 1) * nl], &theory[ik]))
+                    .collect()
+            })
+        });
         let mut sec = self.theory();
+        if let Some((p, pe)) = &power {
+            sec.datasets
+                .push(("fit_power".into(), Data::F64(p.clone())));
+            sec.datasets
+                .push(("fit_power_err".into(), Data::F64(pe.clone())));
+        }
         sec.datasets
             .push(("S".into(), Data::F64x2(s.clone(), nk, nl)));
         sec.datasets
@@ -306,7 +428,12 @@ impl ObserverSpec for ScatteringSpec {
         let th = self.theory_fits();
         let zg_holder;
         let mut r = format!(
-            "Intermediate scattering S(k,t) = <exp(i k (h(x,t) - h(x,0)))> ({} windows of {} lags, one time origin each, in {} blocks)\n  fit window t = {}\n",
+            "Intermediate scattering S(k,t) = {} ({} windows of {} lags, one time origin each, in {} blocks)\n  fit window t = {}\n",
+            if self.inplane() {
+                "<exp(i k.(u(x,t) - u(x,0)))>, k in the plane (along x and y, averaged)"
+            } else {
+                "<exp(i k (h(x,t) - h(x,0)))>"
+            },
             part.n_samples(),
             self.max_lag,
             part.n_blocks(),
@@ -333,6 +460,26 @@ impl ObserverSpec for ScatteringSpec {
             r += &format!(
                 "  asymptotic alpha = {a:.4} (infinite tensionless sheet); alpha_theory is the finite-box slope over the same window\n"
             );
+        }
+        if let Some(fnl) = &self.frey_nelson {
+            let name = if self.inplane() { "beta" } else { "alpha" };
+            r += &format!(
+                "  Frey–Nelson {name} (seed 002 eq. 1.11): harmonic {:.4}, anomalous (eta_b = {}) {:.4}; alpha_theory above is the harmonic finite-box fit\n",
+                fnl.harmonic, fnl.eta_b, fnl.anomalous
+            );
+        }
+        if let (Some((p, pe)), Some(th)) = (
+            &power,
+            self.frey_nelson.as_ref().and_then(|f| f.power.as_ref()),
+        ) {
+            let pth = self.power_fits();
+            r += "  algebraic fit S ~ t^-p (the harmonic in-plane decay):\n";
+            for ik in 0..nk {
+                r += &format!(
+                    "  k = {:.4e}: p = {:.5} +- {:.5}, finite-box theory {:.5}, infinite sheet {:.5}\n",
+                    self.k[ik], p[ik], pe[ik], pth[ik], th[ik]
+                );
+            }
         }
         // S and its Gaussian prediction come from the same samples: judge their
         // difference by its own (jackknife) error.
@@ -384,7 +531,7 @@ impl ObserverSpec for ScatteringSpec {
     fn theory(&self) -> Section {
         let nl = self.lags();
         let nk = self.k.len();
-        let mut sec = Section::new("scattering");
+        let mut sec = Section::new(self.group());
         sec.datasets.push((
             "t".into(),
             Data::F64((0..nl).map(|l| l as f64 * self.dt_lag).collect()),
@@ -407,22 +554,60 @@ impl ObserverSpec for ScatteringSpec {
         if let Some((_, a)) = self.asymptote {
             sec.attrs.push(("alpha_asymptotic".into(), a));
         }
+        if let Some(fnl) = &self.frey_nelson {
+            sec.datasets.push((
+                "alpha_frey_nelson".into(),
+                Data::F64(vec![fnl.harmonic, fnl.anomalous]),
+            ));
+            sec.attrs.push(("eta_b_frey_nelson".into(), fnl.eta_b));
+            if let Some(p) = &fnl.power {
+                sec.datasets
+                    .push(("power_theory".into(), Data::F64(self.power_fits())));
+                sec.datasets
+                    .push(("power_asymptotic".into(), Data::F64(p.clone())));
+            }
+        }
         sec.string_attrs
             .push(("fit_window".into(), self.window_doc.clone()));
         sec
     }
     fn memory_bytes(&self) -> usize {
-        (2 * self.k.len() * self.ms.n * self.ms.n + self.ms.len()) * 16
+        let dirs = if self.inplane() { 2 } else { 1 };
+        dirs * (2 * self.k.len() * self.ms.n * self.ms.n + self.ms.len()) * 16
     }
     fn describe(&self) -> String {
         format!(
-            "scattering S(k,t) for k = {:?}: every {} steps, windows of lags 0..{} ({:.4e} apart) one after another, one inverse real FFT and one n^2 product per k per observation, fit window {}",
-            self.k, self.every, self.max_lag, self.dt_lag, self.window_doc
+            "scattering S(k,t) for k = {:?} {}: every {} steps, windows of lags 0..{} ({:.4e} apart) one after another, {} per observation, fit window {}",
+            self.k,
+            if self.inplane() {
+                "in the plane (along x and y, from the phonons u in real space)"
+            } else {
+                "along the normal"
+            },
+            self.every,
+            self.max_lag,
+            self.dt_lag,
+            if self.inplane() {
+                "two inverse real FFTs (u_x, u_y) and 2 n^2 products per k"
+            } else {
+                "one inverse real FFT and one n^2 product per k"
+            },
+            self.window_doc
         )
     }
 }
 
 impl ScatteringSpec {
+    /// Per k: the algebraic fit of the theory curve over the window.
+    fn power_fits(&self) -> Vec<f64> {
+        (0..self.k.len())
+            .map(|ik| {
+                let th = self.s_theory(ik);
+                self.fit_power(&th, &th)
+            })
+            .collect()
+    }
+
     /// Per k: the fit of the theory curve over the window (alpha, Gamma), and the
     /// infinite-sheet rate (k^2 P / 2)^{1/a} from the MSD asymptote P t^a
     /// (the Zilman–Granek rate for Zimm).

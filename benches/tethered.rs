@@ -1,0 +1,774 @@
+//! Tethered (Frey–Nelson) sheet, issue 7:
+//!
+//! 1. `fft`: time per step of etd1/etd2 and per force evaluation against the
+//!    cost of the force's FFTs alone (10 real 2D FFTs of n x n per evaluation,
+//!    timed here with the same plans and data layout as the force).
+//! 2. `samplers`: cost per effectively independent sample of the slowest modes'
+//!    |h_q|^2 (the |k| = 1 shell): integrated autocorrelation time x CPU time per
+//!    move, for the Metropolis-adjusted Fourier-accelerated samplers (mala, hmc),
+//!    the unadjusted Langevin scheme (etd2, Rouse) and, as a baseline, a minimal
+//!    single-mode Fourier Monte Carlo sweep as published codes do it (one mode
+//!    moved at a time: O(n^2) per move through the nonlinear strain, O(n^4) per
+//!    sweep). The FMC energy bookkeeping is checked against the model's force
+//!    code after every sweep.
+//!
+//!     cargo bench --bench tethered [-- fft | samplers]
+//!
+//! Times are on-CPU seconds of the measuring thread (the machine is shared).
+
+use flicker::grid::ModeSet;
+use flicker::integrate::nonlinear::{ForceWork, NonlinearForce};
+use flicker::integrate::{Fields, Gap};
+use flicker::model::tethered::{Tethered, TetheredForce};
+use flicker::noise::Noise;
+use flicker::plan::Plan;
+use num_complex::Complex64;
+use realfft::RealFftPlanner;
+use rustfft::FftPlanner;
+use std::hint::black_box;
+
+/// This thread's on-CPU seconds (Linux CLOCK_THREAD_CPUTIME_ID).
+fn cpu() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        sec: i64,
+        nsec: i64,
+    }
+    unsafe extern "C" {
+        fn clock_gettime(clock: i32, t: *mut Timespec) -> i32;
+    }
+    let mut t = Timespec { sec: 0, nsec: 0 };
+    // SAFETY: clock_gettime writes one timespec into the valid, exclusively borrowed `t`.
+    let rc = unsafe { clock_gettime(3, &mut t) };
+    assert_eq!(rc, 0);
+    t.sec as f64 + t.nsec as f64 * 1e-9
+}
+
+/// Best of 5 trials of ~0.2 s each: seconds per call.
+fn time(mut f: impl FnMut()) -> f64 {
+    f();
+    let t = cpu();
+    let mut reps = 0usize;
+    while cpu() - t < 0.02 {
+        f();
+        reps += 1;
+    }
+    let reps = ((0.2 / ((cpu() - t) / reps as f64)) as usize).max(2);
+    let mut best = f64::INFINITY;
+    for _ in 0..5 {
+        let t = cpu();
+        for _ in 0..reps {
+            f();
+        }
+        best = best.min((cpu() - t) / reps as f64);
+    }
+    best
+}
+
+fn scene(n: usize, kt: f64, mu: f64, dynamics: &str) -> String {
+    format!(
+        "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = {mu:e}\nlame_lambda = {mu:e}\nkT = {kt:e}\n\n[box]\nn = {n}\nlength = {n}.0\n\n[dynamics]\n{dynamics}\n\n[run]\nsteps = 1000\nreplicas = 1\nseed = 3\n\n[observe.spectrum]\nevery = 10\n"
+    )
+}
+
+fn plan(text: &str) -> Plan {
+    Plan::new(flicker::scene::parse(text, "bench", "bench", &[]).expect("bench scene"))
+        .expect("bench plan")
+}
+
+/// A harmonic equilibrium draw of all three fields.
+fn start(p: &Plan, seed: u64) -> (Fields, Noise) {
+    let mut noise = Noise::for_replica(seed, 0);
+    let mut x = Fields::zeros(3, p.modes.len());
+    p.equilibrium.apply(&mut x, p.modes.n_complex, &mut noise);
+    (x, noise)
+}
+
+// ------------------------------------------------------------------ FFTs
+
+/// The force's 10 transforms, alone: 5 inverse (complex columns, then real rows)
+/// and 5 forward, n x n, the same plans and column-major half-plane layout.
+struct TenFfts {
+    n: usize,
+    spec: Vec<Complex64>,
+    real: Vec<f64>,
+    row_c: Vec<Complex64>,
+    row_r: Vec<f64>,
+    scratch: Vec<Complex64>,
+    rscratch: Vec<Complex64>,
+    col_fwd: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    col_inv: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    row_fwd: std::sync::Arc<dyn realfft::RealToComplex<f64>>,
+    row_inv: std::sync::Arc<dyn realfft::ComplexToReal<f64>>,
+}
+
+impl TenFfts {
+    fn new(n: usize) -> Self {
+        let mut cp = FftPlanner::new();
+        let mut rp = RealFftPlanner::<f64>::new();
+        let (col_fwd, col_inv) = (cp.plan_fft_forward(n), cp.plan_fft_inverse(n));
+        let (row_fwd, row_inv) = (rp.plan_fft_forward(n), rp.plan_fft_inverse(n));
+        let z = Complex64::new(0.0, 0.0);
+        TenFfts {
+            n,
+            spec: (0..n * (n / 2 + 1))
+                .map(|i| Complex64::new((i as f64).sin(), 0.0))
+                .collect(),
+            real: vec![0.0; n * n],
+            row_c: vec![z; n / 2 + 1],
+            row_r: vec![0.0; n],
+            scratch: vec![
+                z;
+                col_fwd
+                    .get_inplace_scratch_len()
+                    .max(col_inv.get_inplace_scratch_len())
+            ],
+            rscratch: vec![z; row_fwd.get_scratch_len().max(row_inv.get_scratch_len())],
+            col_fwd,
+            col_inv,
+            row_fwd,
+            row_inv,
+        }
+    }
+    fn inverse(&mut self) {
+        let (n, h) = (self.n, self.n / 2);
+        for j in 0..=h {
+            self.col_inv
+                .process_with_scratch(&mut self.spec[j * n..(j + 1) * n], &mut self.scratch);
+        }
+        for i in 0..n {
+            for j in 0..=h {
+                self.row_c[j] = self.spec[j * n + i];
+            }
+            self.row_c[0].im = 0.0;
+            self.row_c[h].im = 0.0;
+            self.row_inv
+                .process_with_scratch(&mut self.row_c, &mut self.row_r, &mut self.rscratch)
+                .unwrap();
+            self.real[i * n..(i + 1) * n].copy_from_slice(&self.row_r);
+        }
+    }
+    fn forward(&mut self) {
+        let (n, h) = (self.n, self.n / 2);
+        let scale = 1.0 / (n * n) as f64;
+        for i in 0..n {
+            self.row_r.copy_from_slice(&self.real[i * n..(i + 1) * n]);
+            self.row_fwd
+                .process_with_scratch(&mut self.row_r, &mut self.row_c, &mut self.rscratch)
+                .unwrap();
+            for j in 0..=h {
+                self.spec[j * n + i] = self.row_c[j] * scale;
+            }
+        }
+        for j in 0..=h {
+            self.col_fwd
+                .process_with_scratch(&mut self.spec[j * n..(j + 1) * n], &mut self.scratch);
+        }
+    }
+    fn ten(&mut self) {
+        for _ in 0..5 {
+            self.inverse();
+            self.forward();
+        }
+        black_box(&mut self.spec);
+    }
+}
+
+fn fft_table() {
+    println!("## Tethered step vs its FFTs (on-CPU seconds, best of 5)\n");
+    println!(
+        "| n | 10 FFTs | force eval | eval / 10 FFTs | etd1 step | etd1 / 10 FFTs | etd2 step | etd2 / 20 FFTs |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for n in [32usize, 64, 128, 256] {
+        let mut ffts = TenFfts::new(n);
+        let t_fft = time(|| ffts.ten());
+        let ms = ModeSet::new(n, n as f64);
+        let force = TetheredForce::new(1.0, 1.0, &ms);
+        let mut w = force.workspace();
+        let p1 = plan(&scene(
+            n,
+            1.0,
+            1.0,
+            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"etd1\"\ndt = 0.01",
+        ));
+        let p2 = plan(&scene(
+            n,
+            1.0,
+            1.0,
+            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"etd2\"\ndt = 0.01",
+        ));
+        let (mut x, mut noise) = start(&p2, 1);
+        let mut out = Fields::zeros(3, ms.len());
+        let t_eval = time(|| {
+            w.eval(&x, &mut out, false);
+            black_box(&mut out);
+        });
+        let t1 = time(|| p1.integrator.advance(&mut x, Gap::Steps(1), &mut noise));
+        let t2 = time(|| p2.integrator.advance(&mut x, Gap::Steps(1), &mut noise));
+        assert!(x.all_finite());
+        println!(
+            "| {n} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {:.2} | {:.3e} | {:.2} |",
+            t_fft,
+            t_eval,
+            t_eval / t_fft,
+            t1,
+            t1 / t_fft,
+            t2,
+            t2 / (2.0 * t_fft)
+        );
+    }
+    println!();
+}
+
+// ------------------------------------------------------------------ samplers
+
+/// Integrated autocorrelation time (in moves) with Sokal's automatic window
+/// (c = 6), and its error sqrt(2(2W+1)/N) tau.
+fn tau_int(x: &[f64]) -> (f64, f64) {
+    let n = x.len();
+    let mean = x.iter().sum::<f64>() / n as f64;
+    let d: Vec<f64> = x.iter().map(|v| v - mean).collect();
+    // Autocovariance by FFT, zero-padded to 2n.
+    let m = (2 * n).next_power_of_two();
+    let mut buf: Vec<Complex64> = (0..m)
+        .map(|i| Complex64::new(if i < n { d[i] } else { 0.0 }, 0.0))
+        .collect();
+    let mut pl = FftPlanner::new();
+    pl.plan_fft_forward(m).process(&mut buf);
+    buf.iter_mut()
+        .for_each(|z| *z = Complex64::new(z.norm_sqr(), 0.0));
+    pl.plan_fft_inverse(m).process(&mut buf);
+    let c0 = buf[0].re;
+    let mut tau = 0.5;
+    let mut w = 1;
+    while w < n / 2 {
+        tau += buf[w].re / c0 * n as f64 / (n - w) as f64;
+        if w as f64 >= 6.0 * tau {
+            break;
+        }
+        w += 1;
+    }
+    (tau, tau * (2.0 * (2 * w + 1) as f64 / n as f64).sqrt())
+}
+
+/// Mean |h_q|^2/A over the packed modes of the |k| = 1 shell.
+fn slow_obs(ms: &ModeSet, shell: &[usize], h: &[Complex64]) -> f64 {
+    shell.iter().map(|&m| h[m].norm_sqr()).sum::<f64>() / (shell.len() as f64 * ms.area)
+}
+
+struct Measured {
+    label: String,
+    acceptance: f64,
+    sec_per_move: f64,
+    tau: (f64, f64),
+    mean: (f64, f64),
+    /// Height spectrum per integer |k| shell bin (mean, error from 20 batch means).
+    spectrum: Vec<(f64, f64)>,
+}
+
+/// Integer |k| bins of the height spectrum: bin b holds b <= |k| < b + 1 (b >= 1).
+struct Bins {
+    of: Vec<usize>,
+    count: Vec<f64>,
+}
+
+impl Bins {
+    fn new(ms: &ModeSet) -> Self {
+        let of: Vec<usize> = (0..ms.len())
+            .map(|m| ((ms.k2(m) as f64).sqrt().floor() as usize).min(ms.n / 2))
+            .collect();
+        let mut count = vec![0.0; ms.n / 2 + 1];
+        for &b in &of {
+            count[b] += 1.0;
+        }
+        Bins { of, count }
+    }
+    fn add(&self, ms: &ModeSet, h: &[Complex64], acc: &mut [f64]) {
+        for (m, z) in h.iter().enumerate() {
+            acc[self.of[m]] += z.norm_sqr() / (ms.area * self.count[self.of[m]]);
+        }
+    }
+}
+
+/// Per bin (mean, error) from batch sums.
+fn batch_stats(batches: &[Vec<f64>], per_batch: usize) -> Vec<(f64, f64)> {
+    let nb = batches.len() as f64;
+    (0..batches[0].len())
+        .map(|b| {
+            let v: Vec<f64> = batches.iter().map(|x| x[b] / per_batch as f64).collect();
+            let m = v.iter().sum::<f64>() / nb;
+            let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (nb - 1.0);
+            (m, (var / nb).sqrt())
+        })
+        .collect()
+}
+
+/// Largest relative bias and largest |z| of a spectrum against a reference, over bins 1..
+fn bias(a: &[(f64, f64)], r: &[(f64, f64)]) -> (f64, f64) {
+    let mut out = (0.0f64, 0.0f64);
+    for ((m, e), (rm, re)) in a.iter().zip(r).skip(1) {
+        if *rm > 0.0 && e.is_finite() && re.is_finite() {
+            out.0 = out.0.max(((m - rm) / rm).abs());
+            out.1 = out.1.max(((m - rm) / (e * e + re * re).sqrt()).abs());
+        }
+    }
+    out
+}
+
+impl Measured {
+    /// A table row; `reference`: the spectrum bias against it.
+    fn row(&self, n: usize, reference: Option<&Measured>) {
+        let cost = 2.0 * self.tau.0 * self.sec_per_move;
+        let b = reference
+            .map(|r| {
+                let (rel, z) = bias(&self.spectrum, &r.spectrum);
+                format!("{:.2}% ({z:.1} err)", 100.0 * rel)
+            })
+            .unwrap_or_else(|| "reference".into());
+        println!(
+            "| {n} | {} | {:.2} | {:.3e} | {:.1} ± {:.1} | {:.3e} | {:.4e} ± {:.1e} | {b} |",
+            self.label,
+            self.acceptance,
+            self.sec_per_move,
+            self.tau.0,
+            self.tau.1,
+            cost,
+            self.mean.0,
+            self.mean.1
+        );
+    }
+}
+
+/// Run a plan's integrator move by move and measure the slow shell.
+fn run_plan(p: &Plan, label: &str, moves: usize, burn: usize, seed: u64) -> Measured {
+    let ms = &p.modes;
+    let shell: Vec<usize> = (0..ms.len()).filter(|&m| ms.k2(m) == 1).collect();
+    let (mut x, mut noise) = start(p, seed);
+    for _ in 0..burn {
+        p.integrator.advance(&mut x, Gap::Steps(1), &mut noise);
+    }
+    let mut obs = Vec::with_capacity(moves);
+    let (mut acc, mut tried) = (0u64, 0u64);
+    let bins = Bins::new(ms);
+    let per_batch = moves / 20;
+    let mut batches = vec![vec![0.0; ms.n / 2 + 1]; 20];
+    let mut sec = 0.0;
+    for i in 0..per_batch * 20 {
+        let t = cpu();
+        let (a, k) = p
+            .integrator
+            .advance_counted(&mut x, Gap::Steps(1), &mut noise);
+        sec += cpu() - t;
+        acc += a;
+        tried += k;
+        obs.push(slow_obs(ms, &shell, &x.c[0]));
+        bins.add(ms, &x.c[0], &mut batches[i / per_batch]);
+    }
+    let moves = per_batch * 20;
+    let sec = sec / moves as f64;
+    assert!(x.all_finite(), "{label} blew up");
+    let tau = tau_int(&obs);
+    let mean = obs.iter().sum::<f64>() / moves as f64;
+    let var = obs.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / moves as f64;
+    Measured {
+        label: label.into(),
+        acceptance: if tried > 0 {
+            acc as f64 / tried as f64
+        } else {
+            1.0
+        },
+        sec_per_move: sec,
+        tau,
+        mean: (mean, (var * 2.0 * tau.0 / moves as f64).sqrt()),
+        spectrum: batch_stats(&batches, per_batch),
+    }
+}
+
+/// Minimal single-mode Fourier Monte Carlo of the full (h, u_L, u_T) model: a
+/// sweep proposes, one packed mode at a time, h_q, then u_L and u_T, each with a
+/// Gaussian step of the mode's harmonic rms times `step`, accepted by Metropolis.
+/// The nonlinear strain S_ij(k) of the disc is kept up to date: moving h_q changes
+/// it at every k of the disc (O(n^2) per move); a phonon move changes the energy
+/// of its own k only.
+struct Fmc {
+    ms: ModeSet,
+    mu: f64,
+    lambda: f64,
+    kt: f64,
+    step: f64,
+    /// Harmonic E per component and packed mode.
+    e: [Vec<f64>; 3],
+    x: Fields,
+    /// Disc modes (packed index), their integer k.
+    disc: Vec<usize>,
+    in_disc: Vec<bool>,
+    /// Full-plane lookup (kx mod n, ky mod n) -> (packed index, conjugated).
+    lookup: Vec<Option<(usize, bool)>>,
+    /// Nonlinear strain S_xx, S_yy, S_xy at each packed disc mode.
+    s: Vec<[Complex64; 3]>,
+    /// Nonlinear energy V.
+    v: f64,
+}
+
+impl Fmc {
+    fn new(p: &Plan, mu: f64, lambda: f64, step: f64, seed: u64) -> (Self, Noise) {
+        let ms = p.modes.clone();
+        let n = ms.n;
+        let (x, noise) = start(p, seed);
+        let e = std::array::from_fn(|c| p.ops[c].energy.data.clone());
+        let in_disc: Vec<bool> = (0..ms.len())
+            .map(|m| Tethered::in_disc(n, ms.k[m]))
+            .collect();
+        let disc = (0..ms.len()).filter(|&m| in_disc[m]).collect();
+        let mut lookup = vec![None; n * n];
+        let wrap = |k: i32| k.rem_euclid(n as i32) as usize;
+        for m in 0..ms.len() {
+            let (kx, ky) = ms.k[m];
+            lookup[wrap(kx) * n + wrap(ky)] = Some((m, false));
+            let c = wrap(-kx) * n + wrap(-ky);
+            if lookup[c].is_none() {
+                lookup[c] = Some((m, true));
+            }
+        }
+        let mut f = Fmc {
+            ms,
+            mu,
+            lambda,
+            kt: p.model.kt(),
+            step,
+            e,
+            x,
+            disc,
+            in_disc,
+            lookup,
+            s: Vec::new(),
+            v: 0.0,
+        };
+        f.rebuild();
+        (f, noise)
+    }
+
+    /// h_p of the disc at integer wave vector p (zero outside the disc).
+    fn h_at(&self, p: (i32, i32)) -> Complex64 {
+        let n = self.ms.n as i32;
+        if p.0.abs() > n / 2 || p.1.abs() > n / 2 {
+            return Complex64::new(0.0, 0.0);
+        }
+        match self.lookup[(p.0.rem_euclid(n) as usize) * self.ms.n + p.1.rem_euclid(n) as usize] {
+            Some((m, conj))
+                if self.in_disc[m] && self.ms.k[m] == (if conj { (-p.0, -p.1) } else { p }) =>
+            {
+                let h = self.x.c[0][m];
+                if conj { h.conj() } else { h }
+            }
+            _ => Complex64::new(0.0, 0.0),
+        }
+    }
+
+    /// S_ij(k) = (1/2A) sum_p (i p_i h_p)(i (k-p)_j h_{k-p}) over the disc: O(n^4), setup only.
+    fn rebuild(&mut self) {
+        let dq = 2.0 * std::f64::consts::PI / self.ms.length;
+        let r = self.ms.n as i32 / 3 + 1;
+        let mut s = Vec::with_capacity(self.disc.len());
+        for &m in &self.disc {
+            let k = self.ms.k[m];
+            let mut acc = [Complex64::new(0.0, 0.0); 3];
+            for py in -r..=r {
+                for px in -r..=r {
+                    let (a, b) = (self.h_at((px, py)), self.h_at((k.0 - px, k.1 - py)));
+                    if a.norm_sqr() == 0.0 || b.norm_sqr() == 0.0 {
+                        continue;
+                    }
+                    let (p, q) = (
+                        (px as f64 * dq, py as f64 * dq),
+                        ((k.0 - px) as f64 * dq, (k.1 - py) as f64 * dq),
+                    );
+                    let ab = -(a * b);
+                    acc[0] += ab * p.0 * q.0;
+                    acc[1] += ab * p.1 * q.1;
+                    acc[2] += ab * 0.5 * (p.0 * q.1 + p.1 * q.0);
+                }
+            }
+            let norm = 0.5 / self.ms.area;
+            s.push(acc.map(|z| z * norm));
+        }
+        self.s = s;
+        self.v = (0..self.disc.len())
+            .map(|i| self.energy_at(i, None, None))
+            .sum();
+    }
+
+    /// Contribution of packed disc mode i to V, (2/A) f(e, S), with optional
+    /// replacement strain or phonons.
+    fn energy_at(
+        &self,
+        i: usize,
+        s: Option<&[Complex64; 3]>,
+        u: Option<(Complex64, Complex64)>,
+    ) -> f64 {
+        let m = self.disc[i];
+        let s = s.unwrap_or(&self.s[i]);
+        let (ul, ut) = u.unwrap_or((self.x.c[1][m], self.x.c[2][m]));
+        let q = self.ms.q[m];
+        let (qx, qy) = (self.ms.qx[m], self.ms.qy[m]);
+        let (cx, cy) = (qx / q, qy / q);
+        let ux = ul * cx - ut * cy;
+        let uy = ul * cy + ut * cx;
+        let it = |q: f64, z: Complex64| Complex64::new(-q * z.im, q * z.re);
+        let exx = it(qx, ux);
+        let eyy = it(qy, uy);
+        let exy = 0.5 * (it(qx, uy) + it(qy, ux));
+        let re = |a: Complex64, b: Complex64| a.re * b.re + a.im * b.im;
+        let (sxx, syy, sxy) = (s[0], s[1], s[2]);
+        let strs = sxx + syy;
+        let (mu, lam) = (self.mu, self.lambda);
+        2.0 * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
+            + lam * re(exx + eyy, strs)
+            + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
+            + 0.5 * lam * strs.norm_sqr())
+            / self.ms.area
+    }
+
+    fn harmonic(&self, c: usize, m: usize, z: Complex64) -> f64 {
+        self.ms.multiplicity(m) as f64 * self.e[c][m] * z.norm_sqr() / (2.0 * self.ms.area)
+    }
+
+    /// Proposal for mode m of component c.
+    fn propose(&self, c: usize, m: usize, noise: &mut Noise) -> Complex64 {
+        let sd = self.step * (self.ms.area * self.kt / self.e[c][m]).sqrt();
+        if self.ms.is_real(m) {
+            Complex64::new(sd * noise.normal(), 0.0)
+        } else {
+            let s = sd * std::f64::consts::FRAC_1_SQRT_2;
+            Complex64::new(s * noise.normal(), s * noise.normal())
+        }
+    }
+
+    fn accept(&self, de: f64, noise: &mut Noise) -> bool {
+        de <= 0.0 || {
+            let u = 0.5 * flicker::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
+            u.ln() < -de / self.kt
+        }
+    }
+
+    /// One sweep over all packed modes; returns (accepted, tried).
+    fn sweep(&mut self, noise: &mut Noise, new_s: &mut Vec<[Complex64; 3]>) -> (u64, u64) {
+        let dq = 2.0 * std::f64::consts::PI / self.ms.length;
+        let mut acc = 0;
+        let mut tried = 0;
+        for m in 0..self.ms.len() {
+            // Height move.
+            let d = self.propose(0, m, noise);
+            let h0 = self.x.c[0][m];
+            let dh = self.harmonic(0, m, h0 + d) - self.harmonic(0, m, h0);
+            tried += 1;
+            if !self.in_disc[m] {
+                if self.accept(dh, noise) {
+                    self.x.c[0][m] += d;
+                    acc += 1;
+                }
+            } else {
+                // Delta S_ij(k) for every disc k: the terms of h_{k-q} (d) and h_{k+q} (d*),
+                // and the d^2 term at k = 2q.
+                let q = self.ms.k[m];
+                let (qx, qy) = (q.0 as f64 * dq, q.1 as f64 * dq);
+                let norm = 0.5 / self.ms.area;
+                new_s.clear();
+                let mut v1 = 0.0;
+                for (i, &mk) in self.disc.iter().enumerate() {
+                    let k = self.ms.k[mk];
+                    let mut ds = [Complex64::new(0.0, 0.0); 3];
+                    let a = self.h_at((k.0 - q.0, k.1 - q.1));
+                    if a.norm_sqr() > 0.0 {
+                        let (px, py) = ((k.0 - q.0) as f64 * dq, (k.1 - q.1) as f64 * dq);
+                        let z = -(a * d);
+                        ds[0] += z * 2.0 * px * qx;
+                        ds[1] += z * 2.0 * py * qy;
+                        ds[2] += z * (px * qy + py * qx);
+                    }
+                    let b = self.h_at((k.0 + q.0, k.1 + q.1));
+                    if b.norm_sqr() > 0.0 {
+                        let (px, py) = ((k.0 + q.0) as f64 * dq, (k.1 + q.1) as f64 * dq);
+                        let z = b * d.conj();
+                        ds[0] += z * 2.0 * px * qx;
+                        ds[1] += z * 2.0 * py * qy;
+                        ds[2] += z * (px * qy + py * qx);
+                    }
+                    let dd = if k == (2 * q.0, 2 * q.1) {
+                        Some(d * d)
+                    } else if k == (-2 * q.0, -2 * q.1) {
+                        Some((d * d).conj())
+                    } else {
+                        None
+                    };
+                    if let Some(dd) = dd {
+                        ds[0] -= dd * qx * qx;
+                        ds[1] -= dd * qy * qy;
+                        ds[2] -= dd * qx * qy;
+                    }
+                    let s = self.s[i];
+                    let ns = [
+                        s[0] + ds[0] * norm,
+                        s[1] + ds[1] * norm,
+                        s[2] + ds[2] * norm,
+                    ];
+                    v1 += self.energy_at(i, Some(&ns), None);
+                    new_s.push(ns);
+                }
+                if self.accept(dh + v1 - self.v, noise) {
+                    self.x.c[0][m] += d;
+                    std::mem::swap(&mut self.s, new_s);
+                    self.v = v1;
+                    acc += 1;
+                }
+            }
+            // Phonon moves: local in k.
+            for c in 1..3 {
+                let d = self.propose(c, m, noise);
+                let u0 = self.x.c[c][m];
+                let mut de = self.harmonic(c, m, u0 + d) - self.harmonic(c, m, u0);
+                let i = self.disc.binary_search(&m).ok();
+                let mut dv = 0.0;
+                if let Some(i) = i {
+                    let mut u = (self.x.c[1][m], self.x.c[2][m]);
+                    if c == 1 {
+                        u.0 += d;
+                    } else {
+                        u.1 += d;
+                    }
+                    dv = self.energy_at(i, None, Some(u)) - self.energy_at(i, None, None);
+                    de += dv;
+                }
+                tried += 1;
+                if self.accept(de, noise) {
+                    self.x.c[c][m] += d;
+                    self.v += dv;
+                    acc += 1;
+                }
+            }
+        }
+        (acc, tried)
+    }
+}
+
+fn run_fmc(p: &Plan, mu: f64, sweeps: usize, burn: usize, seed: u64) -> Measured {
+    let (mut f, mut noise) = Fmc::new(p, mu, mu, 0.7, seed);
+    let shell: Vec<usize> = (0..f.ms.len()).filter(|&m| f.ms.k2(m) == 1).collect();
+    let force = TetheredForce::new(mu, mu, &f.ms);
+    let mut w = force.workspace();
+    let mut scratch = Fields::zeros(3, f.ms.len());
+    let mut buf = Vec::new();
+    let check = |f: &Fmc, w: &mut Box<dyn ForceWork>, s: &mut Fields| {
+        let v = w.eval(&f.x, s, true);
+        assert!(
+            (v - f.v).abs() <= 1e-8 * v.abs().max(1e-12),
+            "FMC bookkeeping: tracked V = {} vs force code {v}",
+            f.v
+        );
+    };
+    check(&f, &mut w, &mut scratch);
+    for _ in 0..burn {
+        f.sweep(&mut noise, &mut buf);
+    }
+    check(&f, &mut w, &mut scratch);
+    let mut obs = Vec::with_capacity(sweeps);
+    let (mut acc, mut tried) = (0, 0);
+    let mut sec = 0.0;
+    let bins = Bins::new(&f.ms);
+    let per_batch = sweeps / 20;
+    let sweeps = per_batch * 20;
+    let mut batches = vec![vec![0.0; f.ms.n / 2 + 1]; 20];
+    for s in 0..sweeps {
+        let t = cpu();
+        let (a, k) = f.sweep(&mut noise, &mut buf);
+        sec += cpu() - t;
+        acc += a;
+        tried += k;
+        obs.push(slow_obs(&f.ms, &shell, &f.x.c[0]));
+        bins.add(&f.ms, &f.x.c[0], &mut batches[s / per_batch]);
+        if s % 64 == 0 {
+            check(&f, &mut w, &mut scratch);
+        }
+    }
+    let tau = tau_int(&obs);
+    let mean = obs.iter().sum::<f64>() / sweeps as f64;
+    let var = obs.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / sweeps as f64;
+    Measured {
+        label: "single-mode FMC (sweep)".into(),
+        acceptance: acc as f64 / tried as f64,
+        sec_per_move: sec / sweeps as f64,
+        tau,
+        mean: (mean, (var * 2.0 * tau.0 / sweeps as f64).sqrt()),
+        spectrum: batch_stats(&batches, per_batch),
+    }
+}
+
+fn samplers_table() {
+    // kT = kappa = 1, mu = lambda = 1, a = 1: q_th = 0.40 > q_min = 2 pi/n, so the
+    // slow shell is in the anomalous regime (the statics the samplers are for).
+    let (kt, mu) = (1.0, 1.0);
+    let n_list: Vec<usize> = std::env::var("TETHERED_N")
+        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
+        .unwrap_or(vec![32, 64]);
+    println!(
+        "## Cost per independent sample of the |k| = 1 shell's |h_q|^2 (kT = kappa = mu = lambda = 1, a = 1)\n"
+    );
+    println!(
+        "| n | sampler | acceptance | CPU s per move | tau_int (moves) | CPU s per independent sample (2 tau x move) | <|h_q|^2>/A | S_hh bias vs hmc: max over |k| bins |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for &n in &n_list {
+        let scale = (32.0 / n as f64).powi(2);
+        let moves = |base: f64| (base * scale.sqrt()).max(2000.0) as usize;
+        let hmc = plan(&scene(
+            n,
+            kt,
+            mu,
+            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.3",
+        ));
+        let reference = run_plan(&hmc, "hmc dt = 0.3 x 5", moves(10000.0), 100, 12);
+        reference.row(n, None);
+        let mala = plan(&scene(
+            n,
+            kt,
+            mu,
+            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"mala\"\ndt = 0.5",
+        ));
+        run_plan(&mala, "mala dt = 0.5", moves(40000.0), 500, 11).row(n, Some(&reference));
+        for dt in std::env::var("TETHERED_ETD2_DT")
+            .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
+            .unwrap_or(vec![0.05f64])
+        {
+            let etd2 = plan(&scene(
+                n,
+                kt,
+                mu,
+                &format!(
+                    "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"etd2\"\ndt = {dt:e}"
+                ),
+            ));
+            let steps = std::env::var("TETHERED_ETD2_STEPS")
+                .map(|s| s.parse().unwrap())
+                .unwrap_or(200000usize);
+            run_plan(&etd2, &format!("etd2 Rouse dt = {dt}"), steps, 2000, 13)
+                .row(n, Some(&reference));
+        }
+        if n <= 64 {
+            run_fmc(&mala, mu, if n <= 32 { 4000 } else { 600 }, 50, 14).row(n, Some(&reference));
+        }
+    }
+    println!();
+}
+
+fn main() {
+    let arg = std::env::args().skip(1).find(|a| !a.starts_with('-'));
+    match arg.as_deref() {
+        Some("fft") => fft_table(),
+        Some("samplers") => samplers_table(),
+        _ => {
+            fft_table();
+            samplers_table();
+        }
+    }
+}
