@@ -736,10 +736,15 @@ fn samplers_table() {
             "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"mala\"\ndt = 0.5",
         ));
         run_plan(&mala, "mala dt = 0.5", moves(40000.0), 500, 11).row(n, Some(&reference));
-        for dt in std::env::var("TETHERED_ETD2_DT")
+        // etd2 with the physical (Rouse) kinetics: the slow shell relaxes at
+        // Lambda kT/S (exact initial rate of any overdamped mode), so tau_int ~
+        // S/(2 Lambda kT dt) steps. Measured at n = 32 on a dt ladder (the bias
+        // column shows where the step bias reaches the statistical error);
+        // beyond, tau from that estimate with the cost per step measured.
+        let dts: Vec<f64> = std::env::var("TETHERED_ETD2_DT")
             .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
-            .unwrap_or(vec![0.05f64])
-        {
+            .unwrap_or(vec![0.1, 0.05, 0.025]);
+        for &dt in &dts {
             let etd2 = plan(&scene(
                 n,
                 kt,
@@ -748,11 +753,34 @@ fn samplers_table() {
                     "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"etd2\"\ndt = {dt:e}"
                 ),
             ));
-            let steps = std::env::var("TETHERED_ETD2_STEPS")
-                .map(|s| s.parse().unwrap())
-                .unwrap_or(200000usize);
-            run_plan(&etd2, &format!("etd2 Rouse dt = {dt}"), steps, 2000, 13)
-                .row(n, Some(&reference));
+            let est = |m: &Measured| m.mean.0 / (2.0 * kt * dt);
+            if n <= 32 {
+                let steps = std::env::var("TETHERED_ETD2_STEPS")
+                    .map(|s| s.parse().unwrap())
+                    .unwrap_or(100000usize);
+                let m = run_plan(&etd2, &format!("etd2 Rouse dt = {dt}"), steps, 2000, 13);
+                let e = est(&reference);
+                m.row(n, Some(&reference));
+                println!(
+                    "|   | (etd2 dt = {dt}: tau estimate S/(2 Lambda kT dt) = {e:.0}) | | | | | | |"
+                );
+            } else {
+                let mut m = run_plan(
+                    &etd2,
+                    &format!("etd2 Rouse dt = {dt}, tau estimated"),
+                    4000,
+                    0,
+                    13,
+                );
+                m.tau = (est(&reference), f64::NAN);
+                m.mean = (f64::NAN, f64::NAN);
+                m.spectrum = reference
+                    .spectrum
+                    .iter()
+                    .map(|_| (f64::NAN, f64::NAN))
+                    .collect();
+                m.row(n, None);
+            }
         }
         if n <= 64 {
             run_fmc(&mala, mu, if n <= 32 { 4000 } else { 600 }, 50, 14).row(n, Some(&reference));

@@ -471,6 +471,16 @@ const CASES: &[(&str, &str, &str)] = &[
         "friction_inplane_zimm.toml:15:",
     ),
     (
+        "k_inplane_on_helfrich.toml",
+        "observe.scattering.k_inplane is only used by membrane.model = \"tethered\"",
+        "k_inplane_on_helfrich.toml:23:",
+    ),
+    (
+        "k_inplane_negative.toml",
+        "observe.scattering.k_inplane",
+        "a list of 1 to 64 finite numbers > 0",
+    ),
+    (
         "friction_inplane_negative.toml",
         "dynamics.friction_inplane = -1.0: must be a finite number > 0",
         "friction_inplane_negative.toml:15:",

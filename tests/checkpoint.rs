@@ -436,7 +436,8 @@ fn wrong_checkpoints_are_refused_naming_the_reason() {
 }
 
 /// The tethered model through checkpoints: the nonlinear integrator's forced twin
-/// (response) and the Monte Carlo acceptance counts (the sampler observer) resume
+/// (response), the normal and in-plane scattering windows and the Monte Carlo
+/// acceptance counts (the sampler observer) resume
 /// bit for bit, whatever the stops and thread counts.
 #[test]
 fn tethered_runs_resume_to_the_same_bits() {
@@ -444,7 +445,7 @@ fn tethered_runs_resume_to_the_same_bits() {
     for (dynamics, observe) in [
         (
             "integrator = \"etd2\"\ndt = 0.01",
-            "[observe.spectrum]\nevery = 3\n\n[observe.response]\nevery = 4\nmax_lag = 5\nq_max = 1.6",
+            "[observe.spectrum]\nevery = 3\n\n[observe.response]\nevery = 4\nmax_lag = 5\nq_max = 1.6\n\n[observe.scattering]\nk = [1.0]\nk_inplane = [2.0]\nevery = 2\nmax_lag = 7",
         ),
         (
             "integrator = \"hmc\"\ndt = 0.3\nhmc_steps = 3",
