@@ -727,15 +727,17 @@ fn samplers_table() {
             mu,
             "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.3",
         ));
-        let reference = run_plan(&hmc, "hmc dt = 0.3 x 5", moves(10000.0), 100, 12);
+        let reference = run_plan(&hmc, "hmc dt = 0.3 x 5", moves(20000.0), 100, 12);
         reference.row(n, None);
+        // dt = 0.5 was accepted 0 times in 40000 moves here (measured): the
+        // proposal's nonlinear drift is explicit; 0.1 keeps a useful acceptance.
         let mala = plan(&scene(
             n,
             kt,
             mu,
-            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"mala\"\ndt = 0.5",
+            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"mala\"\ndt = 0.1",
         ));
-        run_plan(&mala, "mala dt = 0.5", moves(40000.0), 500, 11).row(n, Some(&reference));
+        run_plan(&mala, "mala dt = 0.1", moves(40000.0), 500, 11).row(n, Some(&reference));
         // etd2 with the physical (Rouse) kinetics: the slow shell relaxes at
         // Lambda kT/S (exact initial rate of any overdamped mode), so tau_int ~
         // S/(2 Lambda kT dt) steps. Measured at n = 32 on a dt ladder (the bias
