@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::exact::{AffineMaps, Exact};
 use crate::integrate::explicit::{Explicit, Scheme};
-use crate::integrate::nonlinear::{NlScheme, NonlinearIntegrator};
+use crate::integrate::nonlinear::{NlScheme, NonlinearIntegrator, Slaved};
 use crate::integrate::slaved::SlavedDraw;
 use crate::integrate::{BlockOps, Gap, Integrator, block_ops};
 use crate::kinetics::Kinetics;
@@ -216,9 +216,14 @@ impl Plan {
             _ => None,
         };
         let integrator: Box<dyn Integrator> = match (nl_scheme, &nonlinear) {
-            (Some(sch), Some(f)) => {
-                Box::new(NonlinearIntegrator::new(sch, f.clone(), &ops, &ms, kt, dt))
-            }
+            (Some(sch), Some(f)) => match model.slaved_given_height(&ms) {
+                // Phonons integrated out: step the height alone, draw u given h.
+                Some(full) => Box::new(
+                    NonlinearIntegrator::new(sch, f.clone(), &ops[..1], &ms, kt, dt)
+                        .with_slaved(Slaved::new(full, &ops[1..], &ms, kt)),
+                ),
+                None => Box::new(NonlinearIntegrator::new(sch, f.clone(), &ops, &ms, kt, dt)),
+            },
             (Some(sch), None) => {
                 unreachable!(
                     "scene validation allows {} only for nonlinear models",

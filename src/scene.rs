@@ -199,6 +199,9 @@ pub struct Dynamics {
     pub integrator: IntegratorKind,
     /// HMC: leapfrog steps per trajectory.
     pub hmc_steps: u64,
+    /// Tethered model: phonons integrated out exactly (the h-only effective
+    /// quartic model, `dynamics.phonons`), resolved from "auto".
+    pub phonons_integrated: bool,
     pub dt: f64,
     /// Explicit opt-in to run an explicit scheme beyond its stability limit.
     pub allow_unstable: bool,
@@ -416,6 +419,7 @@ const SCHEMA: &[&str] = &[
     "dynamics.friction_inplane",
     "dynamics.integrator",
     "dynamics.hmc_steps",
+    "dynamics.phonons",
     "dynamics.dt",
     "dynamics.allow_unstable",
     "dynamics.director",
@@ -1130,12 +1134,40 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         }
         0
     };
+    // Phonons integrated out (h-only effective model): exact for statics, so by
+    // default with the Monte Carlo samplers; Langevin schemes keep the physical
+    // kinetics of all three fields.
+    let phonons_integrated = if model == ModelKind::Tethered {
+        let p = r.choice(
+            "dynamics.phonons",
+            &["auto", "integrated", "explicit"],
+            Some("auto"),
+            "",
+        )?;
+        if p == "integrated" && !integrator.is_monte_carlo() {
+            return Err(Error::input(format!(
+                "{}: dynamics.phonons = \"integrated\" needs dynamics.integrator = \"mala\" or \"hmc\" (integrating the phonons out is exact for statics only; \"{}\" is a dynamics and keeps all three fields)",
+                r.at("dynamics.phonons"),
+                integrator.name()
+            )));
+        }
+        p == "integrated" || (p == "auto" && integrator.is_monte_carlo())
+    } else {
+        if r.lookup("dynamics.phonons").is_some() {
+            return Err(Error::input(format!(
+                "{}: dynamics.phonons is only used by membrane.model = \"tethered\"",
+                r.at("dynamics.phonons")
+            )));
+        }
+        false
+    };
     let dynamics = Dynamics {
         kinetics,
         viscosity,
         friction,
         friction_inplane,
         hmc_steps,
+        phonons_integrated,
         integrator,
         dt,
         allow_unstable,
@@ -2048,6 +2080,14 @@ pub fn resolved_toml(s: &Scene) -> String {
     }
     if d.integrator == IntegratorKind::Hmc {
         out += &format!("hmc_steps = {}\n", d.hmc_steps);
+    }
+    if s.membrane.model == ModelKind::Tethered {
+        let p = if d.phonons_integrated {
+            "integrated"
+        } else {
+            "explicit"
+        };
+        out += &format!("phonons = \"{p}\"\n");
     }
     out += &format!(
         "integrator = \"{}\"\ndt = {}\nallow_unstable = {}\n",

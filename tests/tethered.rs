@@ -200,3 +200,100 @@ fn mala_and_hmc_at_large_steps_sample_the_same_nonlinear_statics() {
         );
     }
 }
+
+/// z-scores of two independent measurements of the same channel.
+fn zdiff(a: &flicker::observe::Section, b: &flicker::observe::Section, name: &str) -> Vec<f64> {
+    let e = format!("{name}_err");
+    data(a, name)
+        .iter()
+        .zip(data(a, &e))
+        .zip(data(b, name).iter().zip(data(b, &e)))
+        .map(|((x, ex), (y, ey))| (x - y) / (ex * ex + ey * ey).sqrt())
+        .collect()
+}
+
+/// Phonons integrated out (the h-only effective quartic model, the default of
+/// mala/hmc) against the full three-field model (`dynamics.phonons = "explicit"`)
+/// in the nonlinear scene of the test above (q_th = 1.26 > q_min = 0.79): S_hh and
+/// both phonon spectra (drawn exactly given h in the effective model) agree within
+/// errors, by chi-square over the 8 bins, while both are far from the harmonic
+/// theory. Checked while developing: with Y replaced by mu + lambda in the
+/// effective force, S_hh differs by 9 errors in the first bin and the comparison fails.
+#[test]
+fn phonons_integrated_out_match_the_full_model() {
+    let nonlinear = |phonons: &str, steps: u64, seed: u64| {
+        let p = plan(
+            &tethered(
+                1.0,
+                10.0,
+                &format!("integrator = \"hmc\"\ndt = 0.4\nhmc_steps = 4\nphonons = \"{phonons}\""),
+                &format!("steps = {steps}\nequilibration = 200\nreplicas = 4\nseed = {seed}"),
+                "[observe.spectrum]\nevery = 1\nbins = 8",
+            ),
+            &[],
+        );
+        let text = p.describe(1);
+        (run_plan(&p), text)
+    };
+    let (eff, eff_text) = nonlinear("auto", 2500, 51);
+    let (full, full_text) = nonlinear("explicit", 3000, 52);
+    assert!(
+        eff_text.contains("phonons integrated out exactly"),
+        "{eff_text}"
+    );
+    assert!(full_text.contains("phonons explicit"), "{full_text}");
+    let (se, sf) = (section(&eff, "spectrum"), section(&full, "spectrum"));
+    for name in ["S", "phonon_L", "phonon_T"] {
+        assert_consistent(&zdiff(se, sf, name), &format!("h-only vs full: {name}"));
+        assert_inconsistent(
+            &zscores(
+                data(se, name),
+                data(se, &format!("{name}_err")),
+                data(se, &format!("{name}_theory")),
+            ),
+            &format!("h-only: {name} against the harmonic theory"),
+        );
+    }
+}
+
+/// One loop (docs/tethered.md): kT = 0.05, mu = lambda = 10 put q_th = 0.28 well
+/// below q_min = 0.79, so kappa_R - kappa is small (7% in the first shell, with
+/// 0.4% errors) and the second-order terms ((q_th/q)^4 ~ 0.5%) are about one
+/// error. kappa_R measured in the shells inside the nonlinear disc must follow
+/// kappa + Sigma_lattice(q)/q^4 (the discrete model's one-loop sum, which tends to
+/// 3 kT Y/(16 pi kappa q^2)); the prefactor is confirmed because the same data
+/// reject 3/(8 pi) (twice the correction), 1/(16 pi) (a third) and the harmonic kappa.
+#[test]
+fn one_loop_rigidity_has_the_prefactor_3_over_16_pi() {
+    let secs = run(
+        &tethered(
+            0.05,
+            10.0,
+            "integrator = \"hmc\"\ndt = 0.4\nhmc_steps = 4",
+            "steps = 6000\nequilibration = 200\nreplicas = 4\nseed = 53",
+            "[observe.spectrum]\nevery = 1\nbins = 8",
+        ),
+        &[],
+    );
+    let s = section(&secs, "spectrum");
+    let (k, e, one) = (
+        data(s, "kappa_R"),
+        data(s, "kappa_R_err"),
+        data(s, "kappa_R_one_loop"),
+    );
+    let kappa = data(s, "kappa_R_theory");
+    let with_prefactor = |f: f64| -> Vec<f64> {
+        one.iter()
+            .zip(kappa)
+            .map(|(o, k0)| k0 + f * (o - k0))
+            .collect()
+    };
+    // Shells the coupling reaches (the one-loop correction is nonzero there).
+    let inside: Vec<usize> = (0..k.len()).filter(|&i| one[i] > kappa[i]).collect();
+    assert!(inside.len() >= 3, "{inside:?}");
+    let z = |th: &[f64]| -> Vec<f64> { inside.iter().map(|&i| (k[i] - th[i]) / e[i]).collect() };
+    assert_consistent(&z(&with_prefactor(1.0)), "kappa_R vs one loop 3/(16 pi)");
+    assert_inconsistent(&z(&with_prefactor(2.0)), "kappa_R vs 3/(8 pi)");
+    assert_inconsistent(&z(&with_prefactor(1.0 / 3.0)), "kappa_R vs 1/(16 pi)");
+    assert_inconsistent(&z(kappa), "kappa_R vs harmonic kappa");
+}

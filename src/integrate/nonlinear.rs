@@ -90,8 +90,49 @@ struct Coeffs {
     s_eq: Vec<f64>,
 }
 
+/// Fields integrated out of the sampled energy (the tethered phonons): Gaussian
+/// given the stepped ones, with mean -N_c(x)/E_c from the full force (linear in
+/// them, so its value does not depend on theirs) and the harmonic variance.
+/// They are drawn exactly after every `advance`, i.e. at every observation.
+pub struct Slaved {
+    force: Arc<dyn NonlinearForce>,
+    /// Per slaved component: (component, E per mode, equilibrium amplitude per real normal).
+    comps: Vec<(usize, Vec<f64>, Vec<f64>)>,
+}
+
+impl Slaved {
+    pub fn new(force: Arc<dyn NonlinearForce>, ops: &[BlockOps], ms: &ModeSet, kt: f64) -> Self {
+        let comps = ops
+            .iter()
+            .map(|op| {
+                assert_eq!(op.energy.dim, 1, "slaved fields are 1x1 blocks");
+                let e = op.energy.data.clone();
+                let s = (0..ms.len())
+                    .map(|m| {
+                        let split = if ms.is_real(m) {
+                            1.0
+                        } else {
+                            std::f64::consts::FRAC_1_SQRT_2
+                        };
+                        split * (ms.area * kt / e[m]).sqrt()
+                    })
+                    .collect();
+                (op.comps[0], e, s)
+            })
+            .collect();
+        Slaved { force, comps }
+    }
+}
+
+struct SlavedWork {
+    force: Box<dyn ForceWork>,
+    n: Fields,
+    z: Vec<f64>,
+}
+
 struct Work {
     force: Box<dyn ForceWork>,
+    slaved: Option<SlavedWork>,
     n0: Fields,
     n1: Fields,
     x0: Fields,
@@ -110,6 +151,7 @@ pub struct NonlinearIntegrator {
     area: f64,
     kt: f64,
     dt: f64,
+    slaved: Option<Slaved>,
     pool: Mutex<Vec<Work>>,
 }
 
@@ -188,7 +230,36 @@ impl NonlinearIntegrator {
             area: ms.area,
             kt,
             dt,
+            slaved: None,
             pool: Mutex::new(Vec::new()),
+        }
+    }
+
+    /// Step only the components of `ops` and draw the `slaved` ones at every
+    /// observation from their exact conditional law.
+    pub fn with_slaved(mut self, slaved: Slaved) -> Self {
+        self.slaved = Some(slaved);
+        self
+    }
+
+    /// x_c <- -N_c(x)/E_c + sqrt(A kT/E_c) z for every slaved component c.
+    fn draw_slaved(&self, x: &mut Fields, w: &mut SlavedWork, noise: &mut Noise) {
+        let Some(sl) = &self.slaved else { return };
+        w.force.eval(x, &mut w.n, false);
+        noise.fill(&mut w.z);
+        let mut k = 0;
+        for (c, e, s) in &sl.comps {
+            let (f, nf) = (&mut x.c[*c], &w.n.c[*c]);
+            for m in 0..self.modes {
+                let mean = -nf[m] / e[m];
+                f[m] = if m < self.n_complex {
+                    k += 2;
+                    mean + Complex64::new(s[m] * w.z[k - 2], s[m] * w.z[k - 1])
+                } else {
+                    k += 1;
+                    Complex64::new(mean.re + s[m] * w.z[k - 1], 0.0)
+                };
+            }
         }
     }
 
@@ -203,6 +274,17 @@ impl NonlinearIntegrator {
         let f = || Fields::zeros(self.comps, self.modes);
         Work {
             force: self.force.workspace(),
+            slaved: self.slaved.as_ref().map(|sl| {
+                let all = self.comps + sl.comps.len();
+                SlavedWork {
+                    force: sl.force.workspace(),
+                    n: Fields::zeros(all, self.modes),
+                    z: vec![
+                        0.0;
+                        sl.comps.len() * (2 * self.n_complex + (self.modes - self.n_complex))
+                    ],
+                }
+            }),
             n0: f(),
             n1: f(),
             x0: f(),
@@ -285,6 +367,7 @@ impl NonlinearIntegrator {
     ) -> bool {
         let Work {
             force,
+            slaved: _,
             n0,
             n1,
             x0,
@@ -445,6 +528,9 @@ impl NonlinearIntegrator {
         let mut accepted = 0;
         for _ in 0..k {
             accepted += u64::from(self.step(x, &mut w, noise, offset));
+        }
+        if let Some(sw) = w.slaved.as_mut() {
+            self.draw_slaved(x, sw, noise);
         }
         self.pool.lock().unwrap().push(w);
         accepted

@@ -100,6 +100,12 @@ pub trait Model: Send + Sync {
     fn nonlinear(&self, _ms: &ModeSet) -> Option<std::sync::Arc<dyn NonlinearForce>> {
         None
     }
+    /// When the sampler steps only the height (fields slaved to it integrated out
+    /// exactly), the full force whose non-height components N_c(h) give the
+    /// slaved fields' conditional mean -N_c/E_c (they enter it linearly).
+    fn slaved_given_height(&self, _ms: &ModeSet) -> Option<std::sync::Arc<dyn NonlinearForce>> {
+        None
+    }
     /// One-loop self-energy of the height at packed mode m (the correction to
     /// E_h(q) from the nonlinear coupling, first order in kT), for models whose
     /// rigidity renormalises: the spectrum observer then writes kappa_R.

@@ -63,6 +63,9 @@ pub struct Tethered {
     pub friction_inplane: Option<f64>,
     /// Fourier-accelerated mobility Lambda = 1/E (Monte Carlo samplers, statics).
     pub accelerated: bool,
+    /// Phonons integrated out: the samplers step h alone with the effective
+    /// quartic energy, and u is drawn from its exact conditional law given h.
+    pub phonons_integrated: bool,
 }
 
 impl Tethered {
@@ -79,6 +82,7 @@ impl Tethered {
             kt: s.membrane.kt,
             friction_inplane: s.dynamics.friction_inplane,
             accelerated: s.dynamics.integrator.is_monte_carlo(),
+            phonons_integrated: s.dynamics.phonons_integrated,
         }
     }
 
@@ -217,7 +221,16 @@ impl Model for Tethered {
         }
     }
     fn nonlinear(&self, ms: &ModeSet) -> Option<Arc<dyn NonlinearForce>> {
-        Some(Arc::new(TetheredForce::new(self.mu, self.lambda, ms)))
+        let f = TetheredForce::new(self.mu, self.lambda, ms);
+        Some(Arc::new(if self.phonons_integrated {
+            f.effective()
+        } else {
+            f
+        }))
+    }
+    fn slaved_given_height(&self, ms: &ModeSet) -> Option<Arc<dyn NonlinearForce>> {
+        self.phonons_integrated
+            .then(|| Arc::new(TetheredForce::new(self.mu, self.lambda, ms)) as _)
     }
     fn describe(&self) -> Vec<String> {
         let y = young(self.mu, self.lambda);
@@ -230,7 +243,11 @@ impl Model for Tethered {
                 "thermal wave number q_th = sqrt(3 kT Y/(16 pi kappa^2)) = {:.4e} (anomalous elasticity for q << q_th; one loop kappa_R = kappa + 3 kT Y/(16 pi kappa q^2) for q >> q_th)",
                 q_thermal(self.kappa, self.mu, self.lambda, self.kt)
             ),
-            "fields h, u_L, u_T all evolved (phonons explicit, not integrated out); zero-stress frame (the homogeneous strain relaxes)".into(),
+            if self.phonons_integrated {
+                "phonons integrated out exactly (static scene sampled by mala/hmc: given h, u is Gaussian, so h alone samples exp(-H_eff/kT) with H_eff = (kappa/2)(lap h)^2 + (Y/2)(P^T A)^2); u_L, u_T drawn exactly from their conditional law at every observation; zero-stress frame".into()
+            } else {
+                "fields h, u_L, u_T all evolved (phonons explicit, not integrated out: the scene's integrator is a dynamics, or dynamics.phonons = \"explicit\"); zero-stress frame (the homogeneous strain relaxes)".into()
+            },
             if self.accelerated {
                 "mobility: Fourier-accelerated Lambda = 1/E_harmonic(q) for every field (statics only: every harmonic rate is 1, dt in those units)".into()
             } else {
@@ -260,6 +277,8 @@ pub struct TetheredForce {
     n: usize,
     mu: f64,
     lambda: f64,
+    /// Some(Y): the h-only effective force of H_eff (phonons integrated out).
+    young: Option<f64>,
     area: f64,
     cell: f64,
     modes: usize,
@@ -296,6 +315,7 @@ impl TetheredForce {
             n,
             mu,
             lambda,
+            young: None,
             area: ms.area,
             cell: ms.area / (n * n) as f64,
             modes: ms.len(),
@@ -305,6 +325,15 @@ impl TetheredForce {
             col_fwd: cp.plan_fft_forward(n),
             col_inv: cp.plan_fft_inverse(n),
         }
+    }
+
+    /// The same sheet with the phonons integrated out: the force on h alone of
+    /// V_eff = (Y/2A) sum_k |Phi_k|^2, Phi_k = P^T_ij(k) A_ij(k) (docs/tethered.md).
+    /// At the phonons' conditional mean the full force on h equals this one
+    /// (envelope theorem; unit test).
+    pub fn effective(mut self) -> Self {
+        self.young = Some(young(self.mu, self.lambda));
+        self
     }
 
     /// Packed modes that carry the nonlinear coupling.
@@ -331,6 +360,7 @@ impl NonlinearForce for TetheredForce {
                 n,
                 mu: self.mu,
                 lambda: self.lambda,
+                young: self.young,
                 area: self.area,
                 cell: self.cell,
                 modes: self.modes,
@@ -350,7 +380,12 @@ impl NonlinearForce for TetheredForce {
     }
     fn describe(&self) -> Vec<String> {
         vec![format!(
-            "nonlinear force pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 FFTs of {n}x{n} per force evaluation",
+            "nonlinear force{} pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 FFTs of {n}x{n} per force evaluation",
+            if self.young.is_some() {
+                " (h only: stress Y P^T(k) Phi_k of the transverse strain Phi = P^T A)"
+            } else {
+                ""
+            },
             self.disc.len(),
             n = self.n
         )]
@@ -474,7 +509,27 @@ impl ForceWork for TetheredWork {
         // 3. Per disc mode: linear strain e_ij, stress, phonon force, energy.
         let mut en = 0.0;
         let re = |a: Complex64, b: Complex64| a.re * b.re + a.im * b.im;
-        for d in &self.f.disc {
+        if let Some(y) = self.f.young {
+            // Effective model: stress Y Phi P^T_ij, Phi = P^T_ij S_ij (P^T = 1 - khat khat).
+            for d in &self.f.disc {
+                let (sxx, syy, sxy) = (
+                    self.spec[2][d.idx],
+                    self.spec[3][d.idx],
+                    self.spec[4][d.idx],
+                );
+                let (cx, cy) = (d.cx, d.cy);
+                let phi = sxx * (cy * cy) + syy * (cx * cx) - sxy * (2.0 * cx * cy);
+                let t = phi * y;
+                put(&mut self.spec[5], d, t * (cy * cy));
+                put(&mut self.spec[6], d, t * (cx * cx));
+                put(&mut self.spec[7], d, -t * (cx * cy));
+                if energy {
+                    // (Y/2)|Phi|^2 for q and -q.
+                    en += y * phi.norm_sqr();
+                }
+            }
+        }
+        for d in self.f.disc.iter().filter(|_| self.f.young.is_none()) {
             let (ul, ut) = (x.c[1][d.m], x.c[2][d.m]);
             let ux = ul * d.cx - ut * d.cy;
             let uy = ul * d.cy + ut * d.cx;
@@ -606,6 +661,91 @@ mod tests {
         }
     }
 
+    /// The h-only effective force is the exact gradient of V_eff, and it is the
+    /// full model at the phonons' conditional minimum u* = -N_u(h)/E_u:
+    /// V_eff(h) = V(h, u*) + (harmonic phonon energy of u*) and F_eff(h) = F_h(h, u*)
+    /// (the envelope theorem), to rounding. A wrong Young modulus (the bulk
+    /// mu + lambda instead) fails both by O(1).
+    #[test]
+    fn effective_force_is_the_full_model_at_the_phonon_minimum() {
+        let (mu, lam) = (1.3, 0.7);
+        for (n, l) in [(12usize, 7.0), (16, 10.0)] {
+            let ms = ModeSet::new(n, l);
+            let full = TetheredForce::new(mu, lam, &ms);
+            let eff = TetheredForce::new(mu, lam, &ms).effective();
+            let (mut wf, mut we) = (full.workspace(), eff.workspace());
+            let mut x = random_fields(&ms, 5, [3.0, 0.0, 0.0]);
+            let mut nf = Fields::zeros(3, ms.len());
+            wf.eval(&x, &mut nf, false);
+            let mut harm = 0.0;
+            for m in 0..ms.len() {
+                let q2 = ms.q[m] * ms.q[m];
+                let wgt = if ms.is_real(m) { 1.0 } else { 2.0 };
+                for (c, e) in [(1, (2.0 * mu + lam) * q2), (2, mu * q2)] {
+                    x.c[c][m] = -nf.c[c][m] / e;
+                    harm += wgt * e * x.c[c][m].norm_sqr() / (2.0 * ms.area);
+                }
+            }
+            let v_full = wf.eval(&x, &mut nf, true) + harm;
+            let mut ne = Fields::zeros(1, ms.len());
+            let v_eff = we.eval(&x, &mut ne, true);
+            assert!(
+                (v_full / v_eff - 1.0).abs() < 1e-10,
+                "n = {n}: V(h, u*) = {v_full}, V_eff = {v_eff}"
+            );
+            let scale = nf.c[0].iter().map(|z| z.norm()).fold(0.0, f64::max);
+            for m in 0..ms.len() {
+                assert!((nf.c[0][m] - ne.c[0][m]).norm() < 1e-10 * scale);
+            }
+            // The phonons at u* feel no force: the minimum is stationary.
+            let mut with_u = Fields::zeros(3, ms.len());
+            wf.eval(&x, &mut with_u, false);
+            for m in 0..ms.len() {
+                let q2 = ms.q[m] * ms.q[m];
+                let r = with_u.c[1][m] + x.c[1][m] * (2.0 * mu + lam) * q2;
+                assert!(r.norm() < 1e-10 * scale.max(1.0));
+            }
+            // Deliberate error: Y replaced by mu + lambda is seen.
+            let mut wrong = TetheredForce::new(mu, lam, &ms);
+            wrong.young = Some(mu + lam);
+            let v_wrong = wrong.workspace().eval(&x, &mut ne, true);
+            assert!((v_wrong / v_full - 1.0).abs() > 0.1);
+        }
+    }
+
+    /// The effective force is the exact gradient of V_eff (fourth-order finite difference).
+    #[test]
+    fn effective_force_is_the_gradient_of_the_effective_energy() {
+        let ms = ModeSet::new(16, 10.0);
+        let f = TetheredForce::new(1.3, 0.7, &ms).effective();
+        let mut w = f.workspace();
+        let x = random_fields(&ms, 7, [3.0, 0.0, 0.0]);
+        let dx = random_fields(&ms, 8, [1.0, 0.0, 0.0]);
+        let mut nf = Fields::zeros(1, ms.len());
+        w.eval(&x, &mut nf, true);
+        let mut predicted = 0.0;
+        for m in 0..ms.len() {
+            let wgt = if ms.is_real(m) { 1.0 } else { 2.0 };
+            let (a, b) = (nf.c[0][m], dx.c[0][m]);
+            predicted += wgt / ms.area * (a.re * b.re + a.im * b.im);
+        }
+        let mut at = |eps: f64| {
+            let mut y = x.clone();
+            for m in 0..ms.len() {
+                y.c[0][m] += dx.c[0][m] * eps;
+            }
+            let mut s = Fields::zeros(1, ms.len());
+            w.eval(&y, &mut s, true)
+        };
+        let h = 1e-4;
+        let fd = (-at(2.0 * h) + 8.0 * at(h) - 8.0 * at(-h) + at(-2.0 * h)) / (12.0 * h);
+        assert!(
+            (fd - predicted).abs() < 1e-7 * predicted.abs().max(1e-3),
+            "finite difference {fd} vs force {predicted}"
+        );
+        assert!(predicted.abs() > 1e-6);
+    }
+
     /// V is quartic in h without phonons and zero without height.
     #[test]
     fn energy_is_quartic_and_vanishes_for_flat_sheets() {
@@ -640,6 +780,7 @@ mod tests {
             kt: 1.0,
             friction_inplane: None,
             accelerated: false,
+            phonons_integrated: false,
         };
         let ms = ModeSet::new(192, 100.0);
         for k in [(6, 0), (5, 4), (8, 3)] {
