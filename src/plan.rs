@@ -368,6 +368,23 @@ impl Plan {
             );
             spec.kappa_r = kappa_r;
             observers.push(Box::new(spec));
+            if let Some(t) = scene
+                .membrane
+                .tethered
+                .filter(|_| scene.membrane.model == crate::scene::ModelKind::Tethered)
+            {
+                let q_th =
+                    crate::model::tethered::q_thermal(scene.membrane.kappa, t.mu, t.lambda, kt);
+                match crate::observe::anomalous::AnomalousSpec::new(&ms, kt, q_th, sp.every, n_obs)
+                {
+                    Some(a) => observers.push(Box::new(a)),
+                    None => notes.push(format!(
+                        "no anomalous-exponent fit: fewer than 3 distinct |q| between 2 (2 pi/L) = {:.4e} and min(q_th, q_disc)/2 = {:.4e} (the anomalous range q << q_th needs q_th L >> 2 pi)",
+                        4.0 * std::f64::consts::PI / ms.length,
+                        0.5 * q_th.min(ms.n as f64 / 3.0 * 2.0 * std::f64::consts::PI / ms.length)
+                    )),
+                }
+            }
         }
         if let Some(cs) = scene.observe.correlation.as_ref().filter(|_| !two_sheet) {
             let bins = Binning::new(&ms, cs.bins);

@@ -456,6 +456,21 @@ const CASES: &[(&str, &str, &str)] = &[
         "hmc_steps_without_hmc.toml:15:",
     ),
     (
+        "phonons_integrated_etd2.toml",
+        "dynamics.phonons = \"integrated\" needs dynamics.integrator = \"mala\" or \"hmc\"",
+        "phonons_integrated_etd2.toml:15:",
+    ),
+    (
+        "phonons_bad_value.toml",
+        "dynamics.phonons = \"none\": must be one of \"auto\", \"integrated\", \"explicit\"",
+        "phonons_bad_value.toml:15:",
+    ),
+    (
+        "phonons_elastic_surface.toml",
+        "dynamics.phonons is only used by membrane.model = \"tethered\"",
+        "phonons_elastic_surface.toml:13:",
+    ),
+    (
         "hmc_steps_zero.toml",
         "dynamics.hmc_steps = 0: must be an integer in [1, 100000]",
         "hmc_steps_zero.toml:16:",

@@ -151,7 +151,8 @@ fn fdt_holds_in_the_nonlinear_regime() {
 
 /// The two Metropolis-adjusted samplers at large steps (Fourier-accelerated
 /// units, every harmonic rate 1): MALA at dt = 0.05 (acceptance ~0.78) and HMC
-/// with 4 leapfrog steps of 0.4 (acceptance ~0.64) sample the same exp(-H/kT) in
+/// with 4 leapfrog steps of 0.4 (acceptance ~0.93 on h alone, 0.64 with explicit
+/// phonons) sample the same exp(-H/kT) in
 /// the nonlinear regime: all three spectra agree within errors, while both are
 /// far from the harmonic theory (which the same comparison must reject). In
 /// README: both also agree with etd2 at dt = 0.0025 within about 2 errors.
@@ -296,4 +297,33 @@ fn one_loop_rigidity_has_the_prefactor_3_over_16_pi() {
     assert_inconsistent(&z(&with_prefactor(2.0)), "kappa_R vs 3/(8 pi)");
     assert_inconsistent(&z(&with_prefactor(1.0 / 3.0)), "kappa_R vs 1/(16 pi)");
     assert_inconsistent(&z(kappa), "kappa_R vs harmonic kappa");
+}
+
+/// Anomalous regime, test-sized (48², kT Y/kappa^2 = 80, q_th = 2.18 above the
+/// disc radius 2.09): eta_b fitted over the rule's range [2 (2 pi/L), q_disc/2] =
+/// [0.26, 1.05] lies within 0.82 +- 0.06 with a jackknife error below 0.03
+/// (measured 0.842 +- 0.008; the benchmark config gives the 128² value in README).
+/// The test can fail: the same fit at kT = 1 (q_th = 1.26, range up to q_th/2 but
+/// starting at only 0.16 q_th) measured 0.762 +- 0.005 on 64², outside the band —
+/// the effective exponent approaches eta_b only well below q_th.
+#[test]
+fn anomalous_exponent_in_a_test_sized_sheet() {
+    let text = tethered(
+        3.0,
+        10.0,
+        "integrator = \"hmc\"\ndt = 0.1\nhmc_steps = 15",
+        "steps = 800\nequilibration = 200\ninitial = \"flat\"\nreplicas = 4\nseed = 61",
+        "[observe.spectrum]\nevery = 1\nbins = 24",
+    )
+    .replace("n = 16", "n = 48")
+    .replace("length = 8.0", "length = 48.0");
+    let secs = run(&text, &[]);
+    let a = section(&secs, "anomalous");
+    let (eta, err) = (data(a, "eta")[0], data(a, "eta_err")[0]);
+    let (lo, hi) = (data(a, "q_min")[0], data(a, "q_max")[0]);
+    eprintln!("eta_b = {eta:.4} +- {err:.4} over [{lo:.4}, {hi:.4}]");
+    assert!((lo - 4.0 * std::f64::consts::PI / 48.0).abs() < 1e-9);
+    assert!(hi <= 0.5 * 16.0 * 2.0 * std::f64::consts::PI / 48.0 + 1e-9);
+    assert!(err > 0.0 && err < 0.03, "eta_err = {err}");
+    assert!((eta - 0.82).abs() < 0.06, "eta_b = {eta} +- {err}");
 }

@@ -3,6 +3,7 @@
 //! accumulators' [`BlockedSeries`] are merged in replica order and reduced to a
 //! [`Section`]: datasets for HDF5 plus the summary table.
 
+pub mod anomalous;
 pub mod blocks;
 pub mod correlation;
 pub mod flicker;
