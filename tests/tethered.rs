@@ -218,8 +218,9 @@ fn zdiff(a: &flicker::observe::Section, b: &flicker::observe::Section, name: &st
 /// in the nonlinear scene of the test above (q_th = 1.26 > q_min = 0.79): S_hh and
 /// both phonon spectra (drawn exactly given h in the effective model) agree within
 /// errors, by chi-square over the 8 bins, while both are far from the harmonic
-/// theory. Checked while developing: with Y replaced by mu + lambda in the
-/// effective force, S_hh differs by 9 errors in the first bin and the comparison fails.
+/// theory. (A wrong Young modulus in the effective force is caught at O(1) by the
+/// unit test `effective_force_is_the_full_model_at_the_phonon_minimum`; here the
+/// errors are 0.7-1% per bin.)
 #[test]
 fn phonons_integrated_out_match_the_full_model() {
     let nonlinear = |phonons: &str, steps: u64, seed: u64| {
@@ -302,7 +303,7 @@ fn one_loop_rigidity_has_the_prefactor_3_over_16_pi() {
 /// Anomalous regime, test-sized (48², kT Y/kappa^2 = 80, q_th = 2.18 above the
 /// disc radius 2.09): eta_b fitted over the rule's range [2 (2 pi/L), q_disc/2] =
 /// [0.26, 1.05] lies within 0.82 +- 0.06 with a jackknife error below 0.03
-/// (measured 0.842 +- 0.008; the benchmark config gives the 128² value in README).
+/// (measured 0.823 +- 0.008; the benchmark config gives the 128² value in README).
 /// The test can fail: the same fit at kT = 1 (q_th = 1.26, range up to q_th/2 but
 /// starting at only 0.16 q_th) measured 0.762 +- 0.005 on 64², outside the band —
 /// the effective exponent approaches eta_b only well below q_th.
