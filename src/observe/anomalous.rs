@@ -49,11 +49,11 @@ impl AnomalousSpec {
         }
         let mut members = vec![Vec::new(); keys.len()];
         let mut group_of = vec![None; ms.len()];
-        for m in 0..ms.len() {
-            let k2 = (ms.k[m].0 as i64).pow(2) + (ms.k[m].1 as i64).pow(2);
+        for (m, (k, slot)) in ms.k.iter().zip(group_of.iter_mut()).enumerate() {
+            let k2 = (k.0 as i64).pow(2) + (k.1 as i64).pow(2);
             if let Ok(g) = keys.binary_search(&k2) {
                 members[g].push(m);
-                group_of[m] = Some(g);
+                *slot = Some(g);
             }
         }
         let q: Vec<f64> = keys.iter().map(|&k2| (k2 as f64).sqrt() * dq).collect();
