@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::exact::{AffineMaps, Exact};
 use crate::integrate::explicit::{Explicit, Scheme};
-use crate::integrate::nonlinear::{NlScheme, NonlinearIntegrator};
+use crate::integrate::nonlinear::{NlScheme, NonlinearIntegrator, Slaved};
 use crate::integrate::slaved::SlavedDraw;
 use crate::integrate::{BlockOps, Gap, Integrator, block_ops};
 use crate::kinetics::Kinetics;
@@ -216,9 +216,14 @@ impl Plan {
             _ => None,
         };
         let integrator: Box<dyn Integrator> = match (nl_scheme, &nonlinear) {
-            (Some(sch), Some(f)) => {
-                Box::new(NonlinearIntegrator::new(sch, f.clone(), &ops, &ms, kt, dt))
-            }
+            (Some(sch), Some(f)) => match model.slaved_given_height(&ms) {
+                // Phonons integrated out: step the height alone, draw u given h.
+                Some(full) => Box::new(
+                    NonlinearIntegrator::new(sch, f.clone(), &ops[..1], &ms, kt, dt)
+                        .with_slaved(Slaved::new(full, &ops[1..], &ms, kt)),
+                ),
+                None => Box::new(NonlinearIntegrator::new(sch, f.clone(), &ops, &ms, kt, dt)),
+            },
             (Some(sch), None) => {
                 unreachable!(
                     "scene validation allows {} only for nonlinear models",
@@ -363,6 +368,23 @@ impl Plan {
             );
             spec.kappa_r = kappa_r;
             observers.push(Box::new(spec));
+            if let Some(t) = scene
+                .membrane
+                .tethered
+                .filter(|_| scene.membrane.model == crate::scene::ModelKind::Tethered)
+            {
+                let q_th =
+                    crate::model::tethered::q_thermal(scene.membrane.kappa, t.mu, t.lambda, kt);
+                match crate::observe::anomalous::AnomalousSpec::new(&ms, kt, q_th, sp.every, n_obs)
+                {
+                    Some(a) => observers.push(Box::new(a)),
+                    None => notes.push(format!(
+                        "no anomalous-exponent fit: fewer than 3 distinct |q| between 2 (2 pi/L) = {:.4e} and min(q_th, q_disc)/2 = {:.4e} (the anomalous range q << q_th needs q_th L >> 2 pi)",
+                        4.0 * std::f64::consts::PI / ms.length,
+                        0.5 * q_th.min(ms.n as f64 / 3.0 * 2.0 * std::f64::consts::PI / ms.length)
+                    )),
+                }
+            }
         }
         if let Some(cs) = scene.observe.correlation.as_ref().filter(|_| !two_sheet) {
             let bins = Binning::new(&ms, cs.bins);

@@ -151,7 +151,8 @@ fn fdt_holds_in_the_nonlinear_regime() {
 
 /// The two Metropolis-adjusted samplers at large steps (Fourier-accelerated
 /// units, every harmonic rate 1): MALA at dt = 0.05 (acceptance ~0.78) and HMC
-/// with 4 leapfrog steps of 0.4 (acceptance ~0.64) sample the same exp(-H/kT) in
+/// with 4 leapfrog steps of 0.4 (acceptance ~0.93 on h alone, 0.64 with explicit
+/// phonons) sample the same exp(-H/kT) in
 /// the nonlinear regime: all three spectra agree within errors, while both are
 /// far from the harmonic theory (which the same comparison must reject). In
 /// README: both also agree with etd2 at dt = 0.0025 within about 2 errors.
@@ -199,4 +200,131 @@ fn mala_and_hmc_at_large_steps_sample_the_same_nonlinear_statics() {
             &format!("mala: {name} against the harmonic theory"),
         );
     }
+}
+
+/// z-scores of two independent measurements of the same channel.
+fn zdiff(a: &flicker::observe::Section, b: &flicker::observe::Section, name: &str) -> Vec<f64> {
+    let e = format!("{name}_err");
+    data(a, name)
+        .iter()
+        .zip(data(a, &e))
+        .zip(data(b, name).iter().zip(data(b, &e)))
+        .map(|((x, ex), (y, ey))| (x - y) / (ex * ex + ey * ey).sqrt())
+        .collect()
+}
+
+/// Phonons integrated out (the h-only effective quartic model, the default of
+/// mala/hmc) against the full three-field model (`dynamics.phonons = "explicit"`)
+/// in the nonlinear scene of the test above (q_th = 1.26 > q_min = 0.79): S_hh and
+/// both phonon spectra (drawn exactly given h in the effective model) agree within
+/// errors, by chi-square over the 8 bins, while both are far from the harmonic
+/// theory. (A wrong Young modulus in the effective force is caught at O(1) by the
+/// unit test `effective_force_is_the_full_model_at_the_phonon_minimum`; here the
+/// errors are 0.7-1% per bin.)
+#[test]
+fn phonons_integrated_out_match_the_full_model() {
+    let nonlinear = |phonons: &str, steps: u64, seed: u64| {
+        let p = plan(
+            &tethered(
+                1.0,
+                10.0,
+                &format!("integrator = \"hmc\"\ndt = 0.4\nhmc_steps = 4\nphonons = \"{phonons}\""),
+                &format!("steps = {steps}\nequilibration = 200\nreplicas = 4\nseed = {seed}"),
+                "[observe.spectrum]\nevery = 1\nbins = 8",
+            ),
+            &[],
+        );
+        let text = p.describe(1);
+        (run_plan(&p), text)
+    };
+    let (eff, eff_text) = nonlinear("auto", 2500, 51);
+    let (full, full_text) = nonlinear("explicit", 3000, 52);
+    assert!(
+        eff_text.contains("phonons integrated out exactly"),
+        "{eff_text}"
+    );
+    assert!(full_text.contains("phonons explicit"), "{full_text}");
+    let (se, sf) = (section(&eff, "spectrum"), section(&full, "spectrum"));
+    for name in ["S", "phonon_L", "phonon_T"] {
+        assert_consistent(&zdiff(se, sf, name), &format!("h-only vs full: {name}"));
+        assert_inconsistent(
+            &zscores(
+                data(se, name),
+                data(se, &format!("{name}_err")),
+                data(se, &format!("{name}_theory")),
+            ),
+            &format!("h-only: {name} against the harmonic theory"),
+        );
+    }
+}
+
+/// One loop (docs/tethered.md): kT = 0.05, mu = lambda = 10 put q_th = 0.28 well
+/// below q_min = 0.79, so kappa_R - kappa is small (7% in the first shell, with
+/// 0.4% errors) and the second-order terms ((q_th/q)^4 ~ 0.5%) are about one
+/// error. kappa_R measured in the shells inside the nonlinear disc must follow
+/// kappa + Sigma_lattice(q)/q^4 (the discrete model's one-loop sum, which tends to
+/// 3 kT Y/(16 pi kappa q^2)); the prefactor is confirmed because the same data
+/// reject 3/(8 pi) (twice the correction), 1/(16 pi) (a third) and the harmonic kappa.
+#[test]
+fn one_loop_rigidity_has_the_prefactor_3_over_16_pi() {
+    let secs = run(
+        &tethered(
+            0.05,
+            10.0,
+            "integrator = \"hmc\"\ndt = 0.4\nhmc_steps = 4",
+            "steps = 6000\nequilibration = 200\nreplicas = 4\nseed = 53",
+            "[observe.spectrum]\nevery = 1\nbins = 8",
+        ),
+        &[],
+    );
+    let s = section(&secs, "spectrum");
+    let (k, e, one) = (
+        data(s, "kappa_R"),
+        data(s, "kappa_R_err"),
+        data(s, "kappa_R_one_loop"),
+    );
+    let kappa = data(s, "kappa_R_theory");
+    let with_prefactor = |f: f64| -> Vec<f64> {
+        one.iter()
+            .zip(kappa)
+            .map(|(o, k0)| k0 + f * (o - k0))
+            .collect()
+    };
+    // Shells the coupling reaches (the one-loop correction is nonzero there).
+    let inside: Vec<usize> = (0..k.len()).filter(|&i| one[i] > kappa[i]).collect();
+    assert!(inside.len() >= 3, "{inside:?}");
+    let z = |th: &[f64]| -> Vec<f64> { inside.iter().map(|&i| (k[i] - th[i]) / e[i]).collect() };
+    assert_consistent(&z(&with_prefactor(1.0)), "kappa_R vs one loop 3/(16 pi)");
+    assert_inconsistent(&z(&with_prefactor(2.0)), "kappa_R vs 3/(8 pi)");
+    assert_inconsistent(&z(&with_prefactor(1.0 / 3.0)), "kappa_R vs 1/(16 pi)");
+    assert_inconsistent(&z(kappa), "kappa_R vs harmonic kappa");
+}
+
+/// Anomalous regime, test-sized (48², kT Y/kappa^2 = 80, q_th = 2.18 above the
+/// disc radius 2.09): eta_b fitted over the rule's range [2 (2 pi/L), q_disc/2] =
+/// [0.26, 1.05] lies within 0.82 +- 0.06 with a jackknife error below 0.03
+/// (measured 0.823 +- 0.008; the benchmark config gives the 128² value in README).
+/// The test can fail: the same fit at kT = 1 (q_th = 1.26, range up to q_th/2 but
+/// starting at only 0.16 q_th) measured 0.762 +- 0.005 on 64², outside the band —
+/// the effective exponent approaches eta_b only well below q_th.
+#[test]
+fn anomalous_exponent_in_a_test_sized_sheet() {
+    let text = tethered(
+        3.0,
+        10.0,
+        "integrator = \"hmc\"\ndt = 0.1\nhmc_steps = 15",
+        "steps = 800\nequilibration = 200\ninitial = \"flat\"\nreplicas = 4\nseed = 61",
+        "[observe.spectrum]\nevery = 1\nbins = 24",
+    )
+    .replace("n = 16", "n = 48")
+    .replace("length = 8.0", "length = 48.0");
+    let secs = run(&text, &[]);
+    let a = section(&secs, "anomalous");
+    let (eta, err) = (data(a, "eta")[0], data(a, "eta_err")[0]);
+    let (lo, hi) = (data(a, "q_min")[0], data(a, "q_max")[0]);
+    eprintln!("eta_b = {eta:.4} +- {err:.4} over [{lo:.4}, {hi:.4}]");
+    assert!((lo - 4.0 * std::f64::consts::PI / 48.0).abs() < 1e-9);
+    assert!(hi <= 0.5 * 16.0 * 2.0 * std::f64::consts::PI / 48.0 + 1e-9);
+    assert!(err > 0.0 && err < 0.03, "eta_err = {err}");
+    assert!((eta - 0.82).abs() < 0.06, "eta_b = {eta} +- {err}");
 }
