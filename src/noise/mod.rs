@@ -111,26 +111,33 @@ impl Level {
         }
     }
 
-    /// The available level that fills 32768 normals fastest: the minimum of
-    /// five interleaved trials each (about 1 ms in all).
+    /// The available level that fills 65536 normals fastest: the median of
+    /// seven interleaved trials each (a few ms in all). The median, not the
+    /// minimum: a short AVX-512 burst runs before a busy host slows it down, so
+    /// the best trial flatters it against sustained use.
     fn fastest() -> Level {
         let levels: Vec<Level> = Level::all().into_iter().filter(|l| l.available()).collect();
         if levels.len() == 1 {
             return levels[0];
         }
-        let mut out = vec![0.0; 1 << 15];
-        let mut best = vec![f64::INFINITY; levels.len()];
+        let mut out = vec![0.0; 1 << 16];
+        let mut times = vec![Vec::new(); levels.len()];
         let mut noise: Vec<Noise> = levels.iter().map(|&l| Noise::with_level(0, 0, l)).collect();
-        for _ in 0..5 {
+        for _ in 0..7 {
             for (i, z) in noise.iter_mut().enumerate() {
                 let t = std::time::Instant::now();
                 z.fill(&mut out);
                 std::hint::black_box(&out);
-                best[i] = best[i].min(t.elapsed().as_secs_f64());
+                times[i].push(t.elapsed().as_secs_f64());
             }
         }
+        let median = |t: &mut Vec<f64>| {
+            t.sort_by(f64::total_cmp);
+            t[t.len() / 2]
+        };
+        let m: Vec<f64> = times.iter_mut().map(median).collect();
         let i = (0..levels.len())
-            .min_by(|&a, &b| best[a].total_cmp(&best[b]))
+            .min_by(|&a, &b| m[a].total_cmp(&m[b]))
             .unwrap_or(0);
         levels[i]
     }
