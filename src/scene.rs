@@ -1013,24 +1013,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         "tethered" => ModelKind::Tethered,
         other => unreachable!("choice() returned {other}, which is not in its list"),
     };
-    let kappa = r.f64(
-        "membrane.kappa",
-        None,
-        Range::Positive,
-        "bending rigidity, energy units",
-    )?;
-    let kt = r.f64("membrane.kT", Some(1.0), Range::Positive, "thermal energy")?;
-    let n = r.u64("box.n", None, 4, MAX_N, "points per side, even, >= 4")?;
-    if n % 2 != 0 {
-        let v = r.lookup("box.n").unwrap();
-        return Err(r.bad("box.n", v, &format!("an even integer in [4, {MAX_N}]")));
-    }
-    let length = r.f64(
-        "box.length",
-        None,
-        Range::Positive,
-        "box side, length units",
-    )?;
+    let (kappa, kt, n, length) = read_sheet_and_box(r, MAX_N)?;
     let q_min = 2.0 * std::f64::consts::PI / length;
     let director_spec = read_director(r, model)?;
     let tethered_spec = read_tethered(r, model)?;
@@ -1665,6 +1648,30 @@ fn read_two_sheet(
         separation,
         sheets: [first, second],
     }))
+}
+
+/// The keys every planar sheet reads alike: membrane.kappa, membrane.kT, box.n
+/// (even, at most `max_n`) and box.length.
+fn read_sheet_and_box(r: &Reader, max_n: u64) -> Result<(f64, f64, u64, f64)> {
+    let kappa = r.f64(
+        "membrane.kappa",
+        None,
+        Range::Positive,
+        "bending rigidity, energy units",
+    )?;
+    let kt = r.f64("membrane.kT", Some(1.0), Range::Positive, "thermal energy")?;
+    let n = r.u64("box.n", None, 4, max_n, "points per side, even, >= 4")?;
+    if n % 2 != 0 {
+        let v = r.lookup("box.n").unwrap();
+        return Err(r.bad("box.n", v, &format!("an even integer in [4, {max_n}]")));
+    }
+    let length = r.f64(
+        "box.length",
+        None,
+        Range::Positive,
+        "box side, length units",
+    )?;
+    Ok((kappa, kt, n, length))
 }
 
 /// The tethered model's keys; the other models refuse them.

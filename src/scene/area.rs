@@ -3,7 +3,7 @@
 //! makes the tension the multiplier that keeps the excess area fixed; `false` runs
 //! the same path at a fixed tension for comparison. Read with the shared [`Reader`].
 
-use super::{Bins, Error, Range, Reader, Result, with_reader};
+use super::{Bins, Error, Range, Reader, Result, read_sheet_and_box, with_reader};
 use crate::kinetics::Kinetics;
 use std::path::Path;
 
@@ -148,24 +148,7 @@ fn read(r: &Reader, name: &str, overrides: &[String]) -> Result<AreaScene> {
         "the membrane model (the area constraint is for the Helfrich sheet)",
     )?;
     let constraint = r.bool("membrane.area_constraint", false)?;
-    let kappa = r.f64(
-        "membrane.kappa",
-        None,
-        Range::Positive,
-        "bending rigidity, energy units",
-    )?;
-    let kt = r.f64("membrane.kT", Some(1.0), Range::Positive, "thermal energy")?;
-    let n = r.u64("box.n", None, 4, MAX_N, "points per side, even, >= 4")?;
-    if n % 2 != 0 {
-        let v = r.lookup("box.n").unwrap();
-        return Err(r.bad("box.n", v, &format!("an even integer in [4, {MAX_N}]")));
-    }
-    let length = r.f64(
-        "box.length",
-        None,
-        Range::Positive,
-        "box side, length units",
-    )?;
+    let (kappa, kt, n, length) = read_sheet_and_box(r, MAX_N)?;
     let q_min = 2.0 * std::f64::consts::PI / length;
     let noise = r.bool("dynamics.noise", true)?;
     let tension = if constraint {
