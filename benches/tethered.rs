@@ -265,6 +265,8 @@ struct Measured {
     mean: (f64, f64),
     /// Height spectrum per integer |k| shell bin (mean, error from 20 batch means).
     spectrum: Vec<(f64, f64)>,
+    /// The chain's last state (an equilibrium start for the next sampler).
+    last: Fields,
 }
 
 /// Integer |k| bins of the height spectrum: bin b holds b <= |k| < b + 1 (b >= 1).
@@ -321,11 +323,18 @@ impl Measured {
     fn row(&self, n: usize, reference: Option<&Measured>) {
         let cost = 2.0 * self.tau.0 * self.sec_per_move;
         let b = reference
+            .filter(|_| !self.spectrum.is_empty())
             .map(|r| {
                 let (rel, z) = bias(&self.spectrum, &r.spectrum);
                 format!("{:.2}% ({z:.1} err)", 100.0 * rel)
             })
-            .unwrap_or_else(|| "reference".into());
+            .unwrap_or_else(|| {
+                if reference.is_some() {
+                    "not measured".into()
+                } else {
+                    "reference".into()
+                }
+            });
         println!(
             "| {n} | {} | {:.2} | {:.3e} | {:.1} ± {:.1} | {:.3e} | {:.4e} ± {:.1e} | {b} |",
             self.label,
@@ -340,18 +349,29 @@ impl Measured {
     }
 }
 
-/// Run a plan's integrator move by move and measure the slow shell.
-fn run_plan(p: &Plan, label: &str, moves: usize, burn: usize, seed: u64) -> Measured {
+/// Run a plan's integrator move by move and measure the slow shell, from a
+/// harmonic draw or from `from` (an equilibrated state of another chain).
+fn run_plan(
+    p: &Plan,
+    label: &str,
+    moves: usize,
+    burn: usize,
+    seed: u64,
+    from: Option<&Fields>,
+) -> Measured {
     let ms = &p.modes;
     let shell: Vec<usize> = (0..ms.len()).filter(|&m| ms.k2(m) == 1).collect();
     let (mut x, mut noise) = start(p, seed);
+    if let Some(f) = from {
+        x = f.clone();
+    }
     for _ in 0..burn {
         p.integrator.advance(&mut x, Gap::Steps(1), &mut noise);
     }
     let mut obs = Vec::with_capacity(moves);
     let (mut acc, mut tried) = (0u64, 0u64);
     let bins = Bins::new(ms);
-    let per_batch = moves / 20;
+    let per_batch = (moves / 20).max(1);
     let mut batches = vec![vec![0.0; ms.n / 2 + 1]; 20];
     let mut sec = 0.0;
     for i in 0..per_batch * 20 {
@@ -382,7 +402,48 @@ fn run_plan(p: &Plan, label: &str, moves: usize, burn: usize, seed: u64) -> Meas
         tau,
         mean: (mean, (var * 2.0 * tau.0 / moves as f64).sqrt()),
         spectrum: batch_stats(&batches, per_batch),
+        last: x,
     }
+}
+
+/// Acceptance of `moves` moves from the equilibrated state `from`.
+fn acceptance(p: &Plan, moves: usize, seed: u64, from: &Fields) -> f64 {
+    let mut x = from.clone();
+    let mut noise = Noise::for_replica(seed, 0);
+    let (a, k) = p
+        .integrator
+        .advance_counted(&mut x, Gap::Steps(moves as u64), &mut noise);
+    a as f64 / k as f64
+}
+
+/// Step-size scan of a Metropolis-adjusted sampler: acceptance over a ladder of
+/// dt (printed); returns the largest dt whose acceptance reaches `target`
+/// (else the smallest dt of the ladder).
+fn scan(
+    n: usize,
+    name: &str,
+    ladder: &[f64],
+    target: f64,
+    moves: usize,
+    scene_of: &dyn Fn(f64) -> String,
+    from: &Fields,
+) -> f64 {
+    let mut best = None;
+    for (i, &dt) in ladder.iter().enumerate() {
+        let p = plan(&scene_of(dt));
+        let a = acceptance(&p, moves, 20 + i as u64, from);
+        let steps = p.scene.dynamics.hmc_steps;
+        let traj = if steps > 0 {
+            format!(" x {steps} (trajectory {:.2})", steps as f64 * dt)
+        } else {
+            String::new()
+        };
+        println!("| {n} | {name} | {dt:.4}{traj} | {a:.3} | {moves} |");
+        if a >= target && best.is_none_or(|b| dt > b) {
+            best = Some(dt);
+        }
+    }
+    best.unwrap_or_else(|| ladder.iter().cloned().fold(f64::INFINITY, f64::min))
 }
 
 /// Minimal single-mode Fourier Monte Carlo of the full (h, u_L, u_T) model: a
@@ -412,10 +473,20 @@ struct Fmc {
 }
 
 impl Fmc {
-    fn new(p: &Plan, mu: f64, lambda: f64, step: f64, seed: u64) -> (Self, Noise) {
+    fn new(
+        p: &Plan,
+        mu: f64,
+        lambda: f64,
+        step: f64,
+        seed: u64,
+        from: Option<&Fields>,
+    ) -> (Self, Noise) {
         let ms = p.modes.clone();
         let n = ms.n;
-        let (x, noise) = start(p, seed);
+        let (mut x, noise) = start(p, seed);
+        if let Some(f) = from {
+            x = f.clone();
+        }
         let e = std::array::from_fn(|c| p.ops[c].energy.data.clone());
         let in_disc: Vec<bool> = (0..ms.len())
             .map(|m| Tethered::in_disc(n, ms.k[m]))
@@ -652,8 +723,18 @@ impl Fmc {
     }
 }
 
-fn run_fmc(p: &Plan, mu: f64, sweeps: usize, burn: usize, seed: u64) -> Measured {
-    let (mut f, mut noise) = Fmc::new(p, mu, mu, 0.7, seed);
+/// Single-mode FMC from `from` (or a harmonic draw): `burn` sweeps, then as many
+/// sweeps as fit in `budget` CPU seconds (at least 20, at most `max_sweeps`).
+fn run_fmc(
+    p: &Plan,
+    mu: f64,
+    max_sweeps: usize,
+    budget: f64,
+    burn: usize,
+    seed: u64,
+    from: Option<&Fields>,
+) -> Measured {
+    let (mut f, mut noise) = Fmc::new(p, mu, mu, 0.7, seed, from);
     let shell: Vec<usize> = (0..f.ms.len()).filter(|&m| f.ms.k2(m) == 1).collect();
     let force = TetheredForce::new(mu, mu, &f.ms);
     let mut w = force.workspace();
@@ -668,15 +749,18 @@ fn run_fmc(p: &Plan, mu: f64, sweeps: usize, burn: usize, seed: u64) -> Measured
         );
     };
     check(&f, &mut w, &mut scratch);
-    for _ in 0..burn {
+    let t = cpu();
+    for _ in 0..burn.max(1) {
         f.sweep(&mut noise, &mut buf);
     }
+    let per_sweep = (cpu() - t) / burn.max(1) as f64;
     check(&f, &mut w, &mut scratch);
-    let mut obs = Vec::with_capacity(sweeps);
+    let fit = ((budget / per_sweep) as usize).clamp(20, max_sweeps.max(20));
+    let mut obs = Vec::with_capacity(fit);
     let (mut acc, mut tried) = (0, 0);
     let mut sec = 0.0;
     let bins = Bins::new(&f.ms);
-    let per_batch = sweeps / 20;
+    let per_batch = fit / 20;
     let sweeps = per_batch * 20;
     let mut batches = vec![vec![0.0; f.ms.n / 2 + 1]; 20];
     for s in 0..sweeps {
@@ -694,6 +778,12 @@ fn run_fmc(p: &Plan, mu: f64, sweeps: usize, burn: usize, seed: u64) -> Measured
     let tau = tau_int(&obs);
     let mean = obs.iter().sum::<f64>() / sweeps as f64;
     let var = obs.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / sweeps as f64;
+    println!(
+        "|   | (single-mode FMC: {sweeps} sweeps of {} moves (h, u_L, u_T per packed mode); CPU s per move {:.2e}; {:.0} sweeps per tau_int estimate) | | | | | | |",
+        tried / sweeps as u64,
+        sec / tried as f64,
+        sweeps as f64 / tau.0
+    );
     Measured {
         label: "single-mode FMC (sweep)".into(),
         acceptance: acc as f64 / tried as f64,
@@ -701,66 +791,154 @@ fn run_fmc(p: &Plan, mu: f64, sweeps: usize, burn: usize, seed: u64) -> Measured
         tau,
         mean: (mean, (var * 2.0 * tau.0 / sweeps as f64).sqrt()),
         spectrum: batch_stats(&batches, per_batch),
+        last: f.x.clone(),
     }
 }
 
+/// A comma-separated list from the environment, or the default.
+fn env_list<T: std::str::FromStr>(name: &str, default: Vec<T>) -> Vec<T> {
+    std::env::var(name)
+        .map(|s| {
+            s.split(',')
+                .map(|x| {
+                    x.trim()
+                        .parse()
+                        .unwrap_or_else(|_| panic!("{name}: cannot parse {x:?}"))
+                })
+                .collect()
+        })
+        .unwrap_or(default)
+}
+
+/// The sampler table, per n in `TETHERED_N` (default 32; e.g. `TETHERED_N=64,128`).
+/// Other knobs: `TETHERED_ETD2_DT` (dt ladder of etd2), `TETHERED_ETD2_STEPS`
+/// (etd2 steps measured at n = 32), `TETHERED_FMC_SECONDS` (CPU budget of the
+/// single-mode FMC sweeps for n > 32, default 120), `TETHERED_SAMPLERS` (which of
+/// mala, etd2, fmc run beside the hmc reference; default all).
+///
+/// Step sizes are retuned per n. A Metropolis-adjusted move is accepted with
+/// min(1, e^{-dH/kT}); for a volume-preserving reversible map <e^{-dH/kT}> = 1, so
+/// <dH/kT> = var(dH/kT)/2 and the acceptance is erfc(sqrt(<dH/kT>)/2) when dH is
+/// Gaussian. dH is a sum of nearly independent contributions of the n^2 modes:
+/// <dH/kT> ~ n^2 dt^4 for leapfrog over a fixed trajectory length (global error
+/// O(dt^2) per mode) and ~ n^2 dt^3 for MALA (Roberts–Rosenthal), so a fixed
+/// acceptance needs dt ~ n^(-1/2) (hmc) and dt ~ n^(-2/3) (mala). The ladders are
+/// centred on these scalings of the n = 32 steps; the scan picks the largest dt
+/// whose acceptance reaches 0.6 (hmc, trajectories of round(pi/(2 dt)) steps: a
+/// quarter period of every harmonic mode) or 0.5 (mala, near its optimum 0.574).
 fn samplers_table() {
     // kT = kappa = 1, mu = lambda = 1, a = 1: q_th = 0.40 > q_min = 2 pi/n, so the
     // slow shell is in the anomalous regime (the statics the samplers are for).
     let (kt, mu) = (1.0, 1.0);
-    let n_list: Vec<usize> = std::env::var("TETHERED_N")
-        .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
-        .unwrap_or(vec![32, 64]);
+    let n_list: Vec<usize> = env_list("TETHERED_N", vec![32]);
+    let dts: Vec<f64> = env_list("TETHERED_ETD2_DT", vec![0.1, 0.05, 0.025]);
+    let fmc_budget: f64 = env_list("TETHERED_FMC_SECONDS", vec![120.0])[0];
+    // hmc (the reference) always runs; the others can be left out to rerun a part.
+    let others: Vec<String> = env_list(
+        "TETHERED_SAMPLERS",
+        vec!["mala".into(), "etd2".into(), "fmc".into()],
+    );
+    let with = |name: &str| others.iter().any(|o| o == name);
+    let sampler = |n: usize, name: &str, dt: f64| {
+        scene(
+            n,
+            kt,
+            mu,
+            &format!("kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"{name}\"\ndt = {dt:e}"),
+        )
+    };
     println!(
         "## Cost per independent sample of the |k| = 1 shell's |h_q|^2 (kT = kappa = mu = lambda = 1, a = 1)\n"
     );
-    println!(
-        "| n | sampler | acceptance | CPU s per move | tau_int (moves) | CPU s per independent sample (2 tau x move) | <|h_q|^2>/A | S_hh bias vs hmc: max over |k| bins |"
-    );
-    println!("|---|---|---|---|---|---|---|---|");
     for &n in &n_list {
-        let scale = (32.0 / n as f64).powi(2);
-        let moves = |base: f64| (base * scale.sqrt()).max(2000.0) as usize;
-        let hmc = plan(&scene(
+        let t_n = cpu();
+        let r = 32.0 / n as f64;
+        let hmc_ladder: Vec<f64> = (-4..=4)
+            .map(|k| 0.3 * r.sqrt() * 2f64.powf(-k as f64 / 4.0))
+            .collect();
+        let mala_ladder: Vec<f64> = (-4..=4)
+            .map(|k| 0.1 * r.powf(2.0 / 3.0) * 2f64.powf(-k as f64 / 2.0))
+            .collect();
+        // Equilibrate once (HMC at the smallest step of its ladder, from a
+        // harmonic draw); every scan and run below starts from that state.
+        let p0 = plan(&sampler(n, "hmc", hmc_ladder[hmc_ladder.len() - 1]));
+        let (mut x0, mut noise) = start(&p0, 12);
+        let burn = 200;
+        let (a, k) = p0
+            .integrator
+            .advance_counted(&mut x0, Gap::Steps(burn), &mut noise);
+        println!(
+            "### n = {n}\n\nBurn-in: {burn} hmc trajectories at dt = {:.4} from a harmonic draw, acceptance {:.3}.\n",
+            hmc_ladder[hmc_ladder.len() - 1],
+            a as f64 / k as f64
+        );
+        println!("| n | sampler | dt | acceptance | moves |");
+        println!("|---|---|---|---|---|");
+        let scan_moves = 300;
+        let hmc_dt = scan(
             n,
-            kt,
-            mu,
-            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.3",
-        ));
-        let reference = run_plan(&hmc, "hmc dt = 0.3 x 5", moves(20000.0), 100, 12);
+            "hmc",
+            &hmc_ladder,
+            0.6,
+            scan_moves,
+            &|dt| sampler(n, "hmc", dt),
+            &x0,
+        );
+        let mala_dt = scan(
+            n,
+            "mala",
+            &mala_ladder,
+            0.5,
+            scan_moves,
+            &|dt| sampler(n, "mala", dt),
+            &x0,
+        );
+        println!("\nChosen: hmc dt = {hmc_dt:.4}, mala dt = {mala_dt:.4}.\n");
+        println!(
+            "| n | sampler | acceptance | CPU s per move | tau_int (moves) | CPU s per independent sample (2 tau x move) | <|h_q|^2>/A | S_hh bias vs hmc: max over |k| bins |"
+        );
+        println!("|---|---|---|---|---|---|---|---|");
+        let moves = |base: f64| (base * r).max(2000.0) as usize;
+        let hmc = plan(&sampler(n, "hmc", hmc_dt));
+        let reference = run_plan(
+            &hmc,
+            &format!("hmc dt = {hmc_dt:.4} x {}", hmc.scene.dynamics.hmc_steps),
+            moves(20000.0),
+            0,
+            12,
+            Some(&x0),
+        );
         reference.row(n, None);
-        // dt = 0.5 was accepted 0 times in 40000 moves here (measured): the
-        // proposal's nonlinear drift is explicit; 0.1 keeps a useful acceptance.
-        let mala = plan(&scene(
-            n,
-            kt,
-            mu,
-            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"mala\"\ndt = 0.1",
-        ));
-        run_plan(&mala, "mala dt = 0.1", moves(40000.0), 500, 11).row(n, Some(&reference));
+        let mala = plan(&sampler(n, "mala", mala_dt));
+        if with("mala") {
+            run_plan(
+                &mala,
+                &format!("mala dt = {mala_dt:.4}"),
+                moves(60000.0),
+                0,
+                11,
+                Some(&x0),
+            )
+            .row(n, Some(&reference));
+        }
         // etd2 with the physical (Rouse) kinetics: the slow shell relaxes at
         // Lambda kT/S (exact initial rate of any overdamped mode), so tau_int ~
         // S/(2 Lambda kT dt) steps. Measured at n = 32 on a dt ladder (the bias
         // column shows where the step bias reaches the statistical error);
         // beyond, tau from that estimate with the cost per step measured.
-        let dts: Vec<f64> = std::env::var("TETHERED_ETD2_DT")
-            .map(|s| s.split(',').map(|x| x.parse().unwrap()).collect())
-            .unwrap_or(vec![0.1, 0.05, 0.025]);
-        for &dt in &dts {
-            let etd2 = plan(&scene(
-                n,
-                kt,
-                mu,
-                &format!(
-                    "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"etd2\"\ndt = {dt:e}"
-                ),
-            ));
+        for &dt in dts.iter().filter(|_| with("etd2")) {
+            let etd2 = plan(&sampler(n, "etd2", dt));
             let est = |m: &Measured| m.mean.0 / (2.0 * kt * dt);
             if n <= 32 {
-                let steps = std::env::var("TETHERED_ETD2_STEPS")
-                    .map(|s| s.parse().unwrap())
-                    .unwrap_or(100000usize);
-                let m = run_plan(&etd2, &format!("etd2 Rouse dt = {dt}"), steps, 2000, 13);
+                let steps = env_list("TETHERED_ETD2_STEPS", vec![100000usize])[0];
+                let m = run_plan(
+                    &etd2,
+                    &format!("etd2 Rouse dt = {dt}"),
+                    steps,
+                    2000,
+                    13,
+                    Some(&x0),
+                );
                 let e = est(&reference);
                 m.row(n, Some(&reference));
                 println!(
@@ -770,25 +948,30 @@ fn samplers_table() {
                 let mut m = run_plan(
                     &etd2,
                     &format!("etd2 Rouse dt = {dt}, tau estimated"),
-                    4000,
+                    (4000.0 * r * r).max(500.0) as usize,
                     0,
                     13,
+                    Some(&x0),
                 );
                 m.tau = (est(&reference), f64::NAN);
                 m.mean = (f64::NAN, f64::NAN);
-                m.spectrum = reference
-                    .spectrum
-                    .iter()
-                    .map(|_| (f64::NAN, f64::NAN))
-                    .collect();
-                m.row(n, None);
+                m.spectrum.clear();
+                m.row(n, Some(&reference));
             }
         }
-        if n <= 64 {
-            run_fmc(&mala, mu, if n <= 32 { 4000 } else { 600 }, 50, 14).row(n, Some(&reference));
+        // From the HMC chain's last state (its phonons are exact draws given h,
+        // so all three fields are in equilibrium): a short burn suffices.
+        let (max_sweeps, budget) = if n <= 32 {
+            (4000, f64::INFINITY)
+        } else {
+            (4000, fmc_budget)
+        };
+        if with("fmc") {
+            run_fmc(&mala, mu, max_sweeps, budget, 20, 14, Some(&reference.last))
+                .row(n, Some(&reference));
         }
+        println!("\n(n = {n}: {:.0} CPU s)\n", cpu() - t_n);
     }
-    println!();
 }
 
 fn main() {
