@@ -443,8 +443,21 @@ fn observer_costs() {
     }
 }
 
+/// `cargo bench --bench throughput [-- normals|ou|observers]`: all sections,
+/// or the named ones.
 fn main() {
-    normals_table();
-    exact_ou_tables();
-    observer_costs();
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    let want = |s: &str| args.is_empty() || args.iter().any(|a| a == s);
+    if want("normals") {
+        normals_table();
+    }
+    if want("ou") {
+        exact_ou_tables();
+    }
+    if want("observers") {
+        observer_costs();
+    }
 }

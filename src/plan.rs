@@ -837,8 +837,8 @@ impl Plan {
             mem as f64 / 2f64.powi(20)
         );
         out += &format!(
-            "normals: {:?} generator ({}; every level gives the same bits)\n",
-            crate::noise::Level::best(),
+            "normals: {} generator ({}; every level gives the same bits)\n",
+            crate::noise::Level::best().name(),
             if std::env::var_os("FLICKER_SIMD").is_some() {
                 "FLICKER_SIMD"
             } else {

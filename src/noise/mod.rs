@@ -53,14 +53,21 @@ fn splitmix_word(sigma: u64, j: u64) -> u64 {
     splitmix64(sigma.wrapping_add(j.wrapping_mul(0x9E37_79B9_7F4A_7C15)))
 }
 
-/// Instruction set the generator is compiled for. All levels give the same bits.
+/// Instruction set the generator is compiled for, and how its ziggurat
+/// transform runs: one branchy scalar pass, or branch-free vector code with
+/// table gathers and a second pass over the rare misses. All levels give the
+/// same bits.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Level {
-    /// Baseline x86-64 (SSE2) or any other target.
+    /// Baseline x86-64 (SSE2) or any other target; branchy transform.
     Baseline,
-    /// x86-64 with AVX2.
+    /// x86-64 with AVX2; branchy transform.
     Avx2,
-    /// x86-64 with AVX-512 F, VL, DQ and BW.
+    /// x86-64 with AVX2; 4-wide gathers in the transform. Measured 1.3 - 1.6x
+    /// faster than the branchy AVX2 transform on a contended host (a busy
+    /// sibling hyperthread hurts the branchy pass's mispredictions more).
+    Avx2Gather,
+    /// x86-64 with AVX-512 F, VL, DQ and BW; 8-wide gathers in the transform.
     Avx512,
 }
 
@@ -70,7 +77,7 @@ impl Level {
         match self {
             Level::Baseline => true,
             #[cfg(target_arch = "x86_64")]
-            Level::Avx2 => std::arch::is_x86_feature_detected!("avx2"),
+            Level::Avx2 | Level::Avx2Gather => std::arch::is_x86_feature_detected!("avx2"),
             #[cfg(target_arch = "x86_64")]
             Level::Avx512 => {
                 std::arch::is_x86_feature_detected!("avx2")
@@ -101,11 +108,12 @@ impl Level {
         *BEST
     }
 
-    /// `baseline`, `avx2` or `avx512` (any case).
+    /// `baseline`, `avx2`, `avx2-gather` or `avx512` (any case).
     pub fn parse(name: &str) -> Option<Level> {
         match name.to_ascii_lowercase().as_str() {
             "baseline" | "sse2" => Some(Level::Baseline),
             "avx2" => Some(Level::Avx2),
+            "avx2-gather" | "avx2gather" => Some(Level::Avx2Gather),
             "avx512" | "avx-512" => Some(Level::Avx512),
             _ => None,
         }
@@ -142,8 +150,23 @@ impl Level {
         levels[i]
     }
 
-    pub fn all() -> [Level; 3] {
-        [Level::Baseline, Level::Avx2, Level::Avx512]
+    pub fn all() -> [Level; 4] {
+        [
+            Level::Baseline,
+            Level::Avx2,
+            Level::Avx2Gather,
+            Level::Avx512,
+        ]
+    }
+
+    /// The name `FLICKER_SIMD` accepts for this level.
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Baseline => "baseline",
+            Level::Avx2 => "avx2",
+            Level::Avx2Gather => "avx2-gather",
+            Level::Avx512 => "avx512",
+        }
     }
 }
 
@@ -178,8 +201,8 @@ impl Core {
 
 /// Fill `out` (length a multiple of LANES) with the next normals. MARKED picks
 /// the branch-free transform with a second pass over the rare misses (for
-/// AVX-512, where gathers make the first pass vector code); else one branchy
-/// scalar pass.
+/// AVX2 and AVX-512, where gathers make the first pass vector code); else one
+/// branchy scalar pass.
 #[inline(always)]
 fn generate_with<const MARKED: bool>(c: &mut Core, out: &mut [f64]) {
     let Scratch { words, missed } = &mut *c.scratch;
@@ -206,6 +229,13 @@ fn generate_baseline(c: &mut Core, out: &mut [f64]) {
 #[inline(never)]
 fn generate_avx2(c: &mut Core, out: &mut [f64]) {
     generate_with::<false>(c, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline(never)]
+fn generate_avx2_gather(c: &mut Core, out: &mut [f64]) {
+    generate_with::<true>(c, out)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -288,6 +318,17 @@ fn fill_chunks_avx2<F: FnMut(usize, &mut [f64])>(
 }
 
 #[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn fill_chunks_avx2_gather<F: FnMut(usize, &mut [f64])>(
+    z: &mut Noise,
+    out: &mut [f64],
+    chunk: usize,
+    f: F,
+) {
+    fill_chunks_with::<MARKED, F>(z, out, chunk, f)
+}
+
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq,avx512bw")]
 fn fill_chunks_avx512<F: FnMut(usize, &mut [f64])>(
     z: &mut Noise,
@@ -302,6 +343,12 @@ fn fill_chunks_avx512<F: FnMut(usize, &mut [f64])>(
 #[target_feature(enable = "avx2")]
 fn stream_avx2<F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, f: F) {
     stream_with::<BRANCHY, F>(z, n, chunk, f)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn stream_avx2_gather<F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, f: F) {
+    stream_with::<MARKED, F>(z, n, chunk, f)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -328,6 +375,8 @@ impl Core {
             // SAFETY: a Core only holds a level that `Level::available` confirmed.
             #[cfg(target_arch = "x86_64")]
             Level::Avx2 => unsafe { generate_avx2(self, out) },
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2Gather => unsafe { generate_avx2_gather(self, out) },
             #[cfg(target_arch = "x86_64")]
             Level::Avx512 => unsafe { generate_avx512(self, out) },
             _ => generate_baseline(self, out),
@@ -528,6 +577,8 @@ impl Noise {
             #[cfg(target_arch = "x86_64")]
             Level::Avx2 => unsafe { stream_avx2(self, n, chunk, f) },
             #[cfg(target_arch = "x86_64")]
+            Level::Avx2Gather => unsafe { stream_avx2_gather(self, n, chunk, f) },
+            #[cfg(target_arch = "x86_64")]
             Level::Avx512 => unsafe { stream_avx512(self, n, chunk, f) },
             _ => stream_with::<BRANCHY, F>(self, n, chunk, f),
         }
@@ -553,6 +604,8 @@ impl Noise {
             // SAFETY: the level was checked by `Level::available`.
             #[cfg(target_arch = "x86_64")]
             Level::Avx2 => unsafe { fill_chunks_avx2(self, out, chunk, f) },
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx2Gather => unsafe { fill_chunks_avx2_gather(self, out, chunk, f) },
             #[cfg(target_arch = "x86_64")]
             Level::Avx512 => unsafe { fill_chunks_avx512(self, out, chunk, f) },
             _ => fill_chunks_with::<BRANCHY, F>(self, out, chunk, f),

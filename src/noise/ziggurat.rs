@@ -21,11 +21,12 @@ use super::xoshiro::Xoshiro;
 use std::sync::LazyLock;
 
 /// Number of layers, a power of two: bits 0..10 of a word pick the layer and
-/// bit 10 its sign, so `w & IDX_MASK` indexes the signed tables (2 x 16 KiB).
-/// More layers mean fewer slow draws (256: 1.5 %, 1024: 0.43 %); 2048 no longer
-/// pays for the cache the tables take.
+/// bit 10 its sign. More layers mean fewer slow draws (256: 1.5 %, 1024:
+/// 0.43 %); 2048 no longer pays for the cache the tables take.
 pub const LAYERS: usize = 1024;
-const IDX_MASK: u64 = 2 * LAYERS as u64 - 1;
+const LAYER_MASK: u64 = LAYERS as u64 - 1;
+/// Bit 10 (the sign) moved to bit 63, the sign bit of an f64.
+const SIGN_SHIFT: u32 = 63 - LAYERS.trailing_zeros();
 const U_SHIFT: u32 = 12;
 const ONE_BITS: u64 = 0x3FF0_0000_0000_0000;
 
@@ -42,11 +43,19 @@ pub struct Tables {
     pub fx: [f64; LAYERS + 1],
     pub r: f64,
     pub v: f64,
-    /// Signed widths: `mul[i] = xᵢ`, `mul[i + LAYERS] = -xᵢ`.
-    pub mul: [f64; 2 * LAYERS],
-    /// Word w with `w & IDX_MASK == j` is accepted at once iff `w < accept[j]`,
-    /// i.e. `w >> 12 < floor(2^52 xᵢ₊₁ / xᵢ)` for i = j mod LAYERS.
-    pub accept: [u64; 2 * LAYERS],
+    /// Layer widths `mul[i] = xᵢ` (8 KiB); the sign is applied by flipping the
+    /// product's sign bit, which is exact.
+    pub mul: [f64; LAYERS],
+    /// Word w of layer i is accepted at once iff `w < accept[i]`, i.e.
+    /// `w >> 12 < floor(2^52 xᵢ₊₁ / xᵢ)`.
+    pub accept: [u64; LAYERS],
+    /// The upper 32 bits of `accept` (4 KiB): the hot loops test
+    /// `w >> 32 < accept_hi[i]`, which implies `w < accept[i]`; the 2^-32 of
+    /// words it wrongly sends to [`resolve`] are accepted there by the exact
+    /// test before anything else is drawn, so the bits are those of the exact
+    /// test. Small tables: the hot set (12 KiB) leaves room in a 32 KiB L1
+    /// shared with a busy sibling hyperthread.
+    pub accept_hi: [u32; LAYERS],
 }
 
 /// Edges for a trial r: `None` if the layers reach the mode before the top
@@ -88,14 +97,14 @@ impl Tables {
         let r = hi;
         let (x, v, _) = edges(r).expect("the upper end of the bisection is valid");
         let fx = std::array::from_fn(|i| f(x[i]));
-        let mut mul = [0.0; 2 * LAYERS];
-        let mut accept = [0u64; 2 * LAYERS];
+        let mut mul = [0.0; LAYERS];
+        let mut accept = [0u64; LAYERS];
+        let mut accept_hi = [0u32; LAYERS];
         for i in 0..LAYERS {
             mul[i] = x[i];
-            mul[i + LAYERS] = -x[i];
             let k = ((x[i + 1] / x[i]) * (1u64 << 52) as f64) as u64;
             accept[i] = k << U_SHIFT;
-            accept[i + LAYERS] = k << U_SHIFT;
+            accept_hi[i] = (accept[i] >> 32) as u32;
         }
         Tables {
             x,
@@ -104,6 +113,7 @@ impl Tables {
             v,
             mul,
             accept,
+            accept_hi,
         }
     }
 
@@ -120,12 +130,21 @@ pub static TABLES: LazyLock<Tables> = LazyLock::new(Tables::new);
 #[inline(always)]
 fn candidate(t: &Tables, w: u64) -> f64 {
     let u = f64::from_bits(ONE_BITS | (w >> U_SHIFT)) - 1.0;
-    u * t.mul[(w & IDX_MASK) as usize]
+    let x = u * t.mul[(w & LAYER_MASK) as usize];
+    f64::from_bits(x.to_bits() ^ ((w & LAYERS as u64) << SIGN_SHIFT))
 }
 
+/// The exact fast-path test.
 #[inline(always)]
 fn fast(t: &Tables, w: u64) -> bool {
-    w < t.accept[(w & IDX_MASK) as usize]
+    w < t.accept[(w & LAYER_MASK) as usize]
+}
+
+/// The hot loops' test: implies [`fast`], and differs from it for 2^-32 of
+/// words only, which [`resolve`] accepts first.
+#[inline(always)]
+fn fast_hi(t: &Tables, w: u64) -> bool {
+    ((w >> 32) as u32) < t.accept_hi[(w & LAYER_MASK) as usize]
 }
 
 /// Words to normals, each word that misses the fast path resolved at once.
@@ -133,7 +152,7 @@ fn fast(t: &Tables, w: u64) -> bool {
 #[inline(always)]
 pub fn transform_branchy(t: &Tables, words: &[u64], out: &mut [f64], side: &mut Xoshiro) {
     for (o, &w) in out.iter_mut().zip(words) {
-        *o = if fast(t, w) {
+        *o = if fast_hi(t, w) {
             candidate(t, w)
         } else {
             resolve(t, w, side)
@@ -155,7 +174,7 @@ pub fn transform_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &mut
         let mut bits = 0u64;
         for (l, (o, &w)) in o.iter_mut().zip(w).enumerate() {
             *o = candidate(t, w);
-            bits |= ((!fast(t, w)) as u64) << l;
+            bits |= ((!fast_hi(t, w)) as u64) << l;
         }
         *m = bits;
         any |= bits;
