@@ -498,6 +498,32 @@ impl Plan {
             if tethered {
                 normal.frey_nelson = fn_exponents(false, &sc.k);
             }
+            // The first-cumulant prediction from an independent statics run.
+            let statics = match &sc.statics {
+                Some(path) => Some(crate::observe::first_cumulant::StaticSpectra::read(
+                    path,
+                    &scene,
+                    &ms,
+                    &scene.file,
+                )?),
+                None => None,
+            };
+            let predict = |spec: &mut ScatteringSpec, comps: &[(usize, f64)]| {
+                if let Some(st) = &statics {
+                    let chans: Vec<_> = comps
+                        .iter()
+                        .map(|&(c, w)| st.channel(c, w, &ms, &kinetics, kt))
+                        .collect();
+                    let (msd, pert) = crate::observe::first_cumulant::msd_and_perturbations(
+                        &ms,
+                        &chans,
+                        spec.max_lag,
+                        spec.dt_lag,
+                    );
+                    spec.set_prediction(st.origin.clone(), msd, &pert);
+                }
+            };
+            predict(&mut normal, &[(c, 1.0)]);
             observers.push(Box::new(normal));
             if let Some(ki) = &sc.k_inplane {
                 // Components 1, 2 of the tethered model are u_L, u_T; the in-plane
@@ -521,6 +547,7 @@ impl Plan {
                     n_obs,
                 );
                 inplane.frey_nelson = fn_exponents(true, ki);
+                predict(&mut inplane, &[(1, 0.5), (2, 0.5)]);
                 observers.push(Box::new(inplane));
             }
         }

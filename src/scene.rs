@@ -254,6 +254,9 @@ pub struct ScatteringSpec {
     /// Stretched-exponential fit window; None: chosen from the relaxation rates.
     pub fit_t_min: Option<f64>,
     pub fit_t_max: Option<f64>,
+    /// Tethered: an independent statics run's HDF5 file (path as given, relative to
+    /// the working directory) whose spectra give the first-cumulant prediction.
+    pub statics: Option<String>,
 }
 
 /// Step-force response compared with the fluctuation–dissipation theorem.
@@ -453,6 +456,7 @@ const SCHEMA: &[&str] = &[
     "observe.scattering.max_lag",
     "observe.scattering.fit_t_min",
     "observe.scattering.fit_t_max",
+    "observe.scattering.statics",
     "observe.response.amplitude",
     "observe.response.every",
     "observe.response.max_lag",
@@ -1334,6 +1338,24 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
                 ));
             }
         }
+        let statics = match r.get("observe.scattering.statics") {
+            None => None,
+            Some(_) if model != ModelKind::Tethered => {
+                return Err(Error::input(format!(
+                    "{}: observe.scattering.statics is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
+                    r.at("observe.scattering.statics"),
+                    model.name()
+                )));
+            }
+            Some(Value::String(s)) if !s.trim().is_empty() => Some(s.clone()),
+            Some(v) => {
+                return Err(r.bad(
+                    "observe.scattering.statics",
+                    v,
+                    "the path of a statics run's HDF5 file (a non-empty string)",
+                ));
+            }
+        };
         Some(ScatteringSpec {
             k,
             k_inplane,
@@ -1341,6 +1363,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             max_lag,
             fit_t_min,
             fit_t_max,
+            statics,
         })
     } else {
         None
@@ -2224,6 +2247,9 @@ pub fn resolved_toml(s: &Scene) -> String {
         }
         if let Some(t) = sc.fit_t_max {
             out += &format!("fit_t_max = {t:e}\n");
+        }
+        if let Some(f) = &sc.statics {
+            out += &format!("statics = {f:?}\n");
         }
     }
     if let Some(fl) = &s.observe.flicker {

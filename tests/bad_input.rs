@@ -496,6 +496,21 @@ const CASES: &[(&str, &str, &str)] = &[
         "a list of 1 to 64 finite numbers > 0",
     ),
     (
+        "statics_missing_file.toml",
+        "observe.scattering.statics = \"no/such/statics.h5\": no such file",
+        "run the statics scene first",
+    ),
+    (
+        "statics_not_string.toml",
+        "observe.scattering.statics = 3: must be the path of a statics run's HDF5 file",
+        "statics_not_string.toml:24:",
+    ),
+    (
+        "statics_on_helfrich.toml",
+        "observe.scattering.statics is only used by membrane.model = \"tethered\"",
+        "statics_on_helfrich.toml:23:",
+    ),
+    (
         "friction_inplane_negative.toml",
         "dynamics.friction_inplane = -1.0: must be a finite number > 0",
         "friction_inplane_negative.toml:15:",

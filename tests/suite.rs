@@ -38,6 +38,8 @@ mod scattering;
 mod split_merge;
 #[path = "tethered.rs"]
 mod tethered;
+#[path = "tethered_anomalous_dynamics.rs"]
+mod tethered_anomalous_dynamics;
 #[path = "tethered_dynamics.rs"]
 mod tethered_dynamics;
 #[path = "tradeoff.rs"]

@@ -6,6 +6,7 @@
 pub mod anomalous;
 pub mod blocks;
 pub mod correlation;
+pub mod first_cumulant;
 pub mod flicker;
 pub mod modes;
 pub mod msd;

@@ -61,6 +61,23 @@ pub struct ScatteringSpec {
     pub block_len: u64,
     /// How the window was chosen, for the summary.
     pub window_doc: String,
+    /// First-cumulant prediction from an independent statics run, if the scene names one.
+    pub prediction: Option<Prediction>,
+}
+
+/// The first-cumulant Gaussian S(k,t) (observe/first_cumulant.rs): its MSD per lag,
+/// the fits over the window, and their errors propagated from the statics file's
+/// bin errors (linear, bins independent).
+pub struct Prediction {
+    pub source: String,
+    pub msd: Vec<f64>,
+    pub s_err: Vec<f64>,
+    pub alpha: Vec<f64>,
+    pub alpha_err: Vec<f64>,
+    pub gamma: Vec<f64>,
+    pub gamma_err: Vec<f64>,
+    pub power: Vec<f64>,
+    pub power_err: Vec<f64>,
 }
 
 impl ScatteringSpec {
@@ -120,6 +137,67 @@ impl ScatteringSpec {
             fit_t,
             block_len,
             window_doc,
+            prediction: None,
+        }
+    }
+
+    /// Attach the first-cumulant prediction (MSD per lag and one perturbed copy
+    /// per statics bin); from then on the data's fits use its curve to choose lags.
+    pub fn set_prediction(&mut self, source: String, msd: Vec<f64>, perturbed: &[Vec<f64>]) {
+        let nk = self.k.len();
+        let curve = |d: &[f64], k: f64| -> Vec<f64> {
+            d.iter().map(|d| (-0.5 * k * k * d).exp()).collect()
+        };
+        let base: Vec<Vec<f64>> = self.k.iter().map(|&k| curve(&msd, k)).collect();
+        let fits = |c: &[Vec<f64>]| -> Vec<[f64; 3]> {
+            (0..nk)
+                .map(|ik| {
+                    let (a, g) = self.fit(&c[ik], &base[ik]);
+                    [a, g, self.fit_power(&c[ik], &base[ik])]
+                })
+                .collect()
+        };
+        let f0 = fits(&base);
+        let mut var = vec![[0.0f64; 3]; nk];
+        let mut s_var = vec![0.0f64; nk * msd.len()];
+        for d in perturbed {
+            let c: Vec<Vec<f64>> = self.k.iter().map(|&k| curve(d, k)).collect();
+            for (ik, f) in fits(&c).iter().enumerate() {
+                for j in 0..3 {
+                    var[ik][j] += (f[j] - f0[ik][j]).powi(2);
+                }
+                for (l, v) in c[ik].iter().enumerate() {
+                    s_var[ik * msd.len() + l] += (v - base[ik][l]).powi(2);
+                }
+            }
+        }
+        let col = |v: &[[f64; 3]], j: usize, sq: bool| -> Vec<f64> {
+            v.iter()
+                .map(|x| if sq { x[j].sqrt() } else { x[j] })
+                .collect()
+        };
+        self.prediction = Some(Prediction {
+            source,
+            msd,
+            s_err: s_var.iter().map(|v| v.sqrt()).collect(),
+            alpha: col(&f0, 0, false),
+            alpha_err: col(&var, 0, true),
+            gamma: col(&f0, 1, false),
+            gamma_err: col(&var, 1, true),
+            power: col(&f0, 2, false),
+            power_err: col(&var, 2, true),
+        });
+    }
+
+    /// The curve that picks the fitted lags: the prediction if there is one, else
+    /// the harmonic theory.
+    fn s_ref(&self, ik: usize) -> Vec<f64> {
+        match &self.prediction {
+            Some(p) => {
+                let k = self.k[ik];
+                p.msd.iter().map(|d| (-0.5 * k * k * d).exp()).collect()
+            }
+            None => self.s_theory(ik),
         }
     }
 
@@ -380,10 +458,11 @@ impl ObserverSpec for ScatteringSpec {
         };
         let (s_gauss, s_gauss_err) = part.jackknife(gauss);
         let theory: Vec<Vec<f64>> = (0..nk).map(|ik| self.s_theory(ik)).collect();
+        let s_ref: Vec<Vec<f64>> = (0..nk).map(|ik| self.s_ref(ik)).collect();
         let fit_all = |m: &[f64]| -> Vec<f64> {
             (0..nk)
                 .flat_map(|ik| {
-                    let (a, g) = self.fit(&m[ik * nl..(ik + 1) * nl], &theory[ik]);
+                    let (a, g) = self.fit(&m[ik * nl..(ik + 1) * nl], &s_ref[ik]);
                     [a, g]
                 })
                 .collect()
@@ -397,7 +476,7 @@ impl ObserverSpec for ScatteringSpec {
         let power = self.inplane().then(|| {
             part.jackknife(|m: &[f64]| -> Vec<f64> {
                 (0..nk)
-                    .map(|ik| self.fit_power(&m[ik * nl..(ik + 1) * nl], &theory[ik]))
+                    .map(|ik| self.fit_power(&m[ik * nl..(ik + 1) * nl], &s_ref[ik]))
                     .collect()
             })
         });
@@ -468,6 +547,32 @@ impl ObserverSpec for ScatteringSpec {
                 fnl.harmonic, fnl.eta_b, fnl.anomalous
             );
         }
+        if let Some(pr) = &self.prediction {
+            r += &format!(
+                "  first-cumulant prediction (Gaussian, one exponential per mode at the exact initial rate Lambda(q) kT/S(q)) from the static spectra of {}; its error from the statics' bin errors:\n",
+                pr.source
+            );
+            for ik in 0..nk {
+                let z = (alpha[ik] - pr.alpha[ik]) / alpha_err[ik].hypot(pr.alpha_err[ik]);
+                r += &format!(
+                    "  k = {:.4e}: alpha = {:.4} +- {:.4}, predicted {:.4} +- {:.4} (z = {z:.2}); Gamma = {:.4e}, predicted {:.4e} +- {:.2e}\n",
+                    self.k[ik],
+                    alpha[ik],
+                    alpha_err[ik],
+                    pr.alpha[ik],
+                    pr.alpha_err[ik],
+                    gamma[ik],
+                    pr.gamma[ik],
+                    pr.gamma_err[ik]
+                );
+                if let Some((p, pe)) = &power {
+                    r += &format!(
+                        "  k = {:.4e}: p = {:.5} +- {:.5}, predicted {:.5} +- {:.5}\n",
+                        self.k[ik], p[ik], pe[ik], pr.power[ik], pr.power_err[ik]
+                    );
+                }
+            }
+        }
         if let (Some((p, pe)), Some(th)) = (
             &power,
             self.frey_nelson.as_ref().and_then(|f| f.power.as_ref()),
@@ -511,13 +616,18 @@ impl ObserverSpec for ScatteringSpec {
             for l in rows_to_show(nl, 6).into_iter().skip(1) {
                 let i = ik * nl + l;
                 r += &format!(
-                    "  k = {:.3e}, t = {:.3e}: S = {:.5} +- {:.1e}, Gaussian (measured MSD) {:.5}, theory {:.5}\n",
+                    "  k = {:.3e}, t = {:.3e}: S = {:.5} +- {:.1e}, Gaussian (measured MSD) {:.5}, theory {:.5}{}\n",
                     self.k[ik],
                     l as f64 * self.dt_lag,
                     s[i],
                     s_err[i],
                     s_gauss[i],
-                    theory[ik][l]
+                    theory[ik][l],
+                    if self.prediction.is_some() {
+                        format!(", prediction {:.5}", s_ref[ik][l])
+                    } else {
+                        String::new()
+                    }
                 );
             }
         }
@@ -569,6 +679,33 @@ impl ObserverSpec for ScatteringSpec {
         }
         sec.string_attrs
             .push(("fit_window".into(), self.window_doc.clone()));
+        if let Some(pr) = &self.prediction {
+            let sp: Vec<f64> = (0..nk).flat_map(|ik| self.s_ref(ik)).collect();
+            sec.datasets
+                .push(("S_prediction".into(), Data::F64x2(sp, nk, nl)));
+            sec.datasets.push((
+                "S_prediction_err".into(),
+                Data::F64x2(pr.s_err.clone(), nk, nl),
+            ));
+            for (name, v) in [
+                ("alpha_prediction", &pr.alpha),
+                ("alpha_prediction_err", &pr.alpha_err),
+                ("gamma_prediction", &pr.gamma),
+                ("gamma_prediction_err", &pr.gamma_err),
+            ] {
+                sec.datasets.push((name.into(), Data::F64(v.clone())));
+            }
+            if self.inplane() {
+                sec.datasets
+                    .push(("power_prediction".into(), Data::F64(pr.power.clone())));
+                sec.datasets.push((
+                    "power_prediction_err".into(),
+                    Data::F64(pr.power_err.clone()),
+                ));
+            }
+            sec.string_attrs
+                .push(("prediction_source".into(), pr.source.clone()));
+        }
         sec
     }
     fn memory_bytes(&self) -> usize {

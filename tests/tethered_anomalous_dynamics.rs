@@ -1,0 +1,124 @@
+//! Tethered sheet dynamics in the anomalous regime (seed 002, docs/tethered.md,
+//! "Anomalous regime"): the stretched-exponential alpha of S(k,t) along the normal,
+//! Zimm kinetics, against the first-cumulant prediction built from an independent
+//! HMC statics run, and next to Frey–Nelson's anomalous and harmonic values.
+//!
+//! Ignored by default (about 160 s CPU: 40 s statics, 120 s dynamics). Run with
+//! `cargo test --test suite tethered_anomalous_dynamics:: -- --ignored --nocapture`.
+
+use crate::common::*;
+use std::process::Command;
+
+/// The sheet of configs/tethered-anomalous-*.toml: 32^2, kT = 2, kappa = 1,
+/// mu = lambda = 10 (q_th = 1.78 = 0.85 of the disc radius).
+const SHEET: &str = "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 10.0\nlame_lambda = 10.0\nkT = 2.0\n\n[box]\nn = 32\nlength = 32.0\n\n";
+
+fn statics_scene() -> String {
+    format!(
+        "{SHEET}[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.1\nhmc_steps = 15\n\n[run]\nsteps = 2000\nequilibration = 200\ninitial = \"flat\"\nreplicas = 8\nseed = 12\n\n[observe.spectrum]\nevery = 1\nbins = \"distinct\"\n"
+    )
+}
+
+/// 8 replicas x 20 windows of t = 25 after 300 time units (4/Gamma(q_min)) from
+/// an exact harmonic draw; dt = 0.02 (the spectra chi-square consistent with HMC).
+fn dynamics_scene(statics: &str) -> String {
+    format!(
+        "{SHEET}[dynamics]\nkinetics = \"zimm\"\nviscosity = 1.0\nintegrator = \"etd2\"\ndt = 0.02\n\n[run]\nsteps = 25000\nequilibration = 15000\nreplicas = 8\nseed = 74\n\n[observe.scattering]\nk = [1.5, 2.0, 3.0]\nevery = 10\nmax_lag = 125\nfit_t_min = 1.0\nfit_t_max = 25.0\nstatics = {statics:?}\n"
+    )
+}
+
+/// Pass: per k, the fitted alpha equals the first-cumulant prediction within 4
+/// combined errors (jackknife of the dynamics, propagated bin errors of the
+/// statics), and so does the fitted rate Gamma. Must fail, and do (numbers in
+/// README): the harmonic finite-box alpha (alpha_theory) and Frey–Nelson's harmonic
+/// 2/3; the prediction with a kinetic coefficient 25% off (viscosity 1.25: alpha
+/// barely moves, Gamma does); the prediction with Rouse kinetics (the q
+/// dependence of Lambda: alpha moves).
+#[test]
+#[ignore]
+fn anomalous_zimm_alpha_matches_the_first_cumulant_prediction() {
+    let dir = std::env::temp_dir().join(format!("flicker-tanom-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let st_toml = dir.join("statics.toml");
+    let st_h5 = dir.join("statics.h5");
+    std::fs::write(&st_toml, statics_scene()).unwrap();
+    let out = Command::new(BIN)
+        .args([
+            "run",
+            st_toml.to_str().unwrap(),
+            "--quiet",
+            "--force",
+            "--out",
+        ])
+        .arg(&st_h5)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "statics run: {out:?}");
+    let text = dynamics_scene(st_h5.to_str().unwrap());
+    let secs = run(&text, &[]);
+    let s = section(&secs, "scattering");
+    let (a, ae) = (data(s, "fit_alpha"), data(s, "fit_alpha_err"));
+    let (ap, ape) = (data(s, "alpha_prediction"), data(s, "alpha_prediction_err"));
+    let (g, ge) = (data(s, "fit_gamma"), data(s, "fit_gamma_err"));
+    let (gp, gpe) = (data(s, "gamma_prediction"), data(s, "gamma_prediction_err"));
+    let harmonic = data(s, "alpha_theory");
+    let fnl = data(s, "alpha_frey_nelson");
+    let z = |x: f64, ex: f64, y: f64, ey: f64| (x - y) / ex.hypot(ey);
+    for ik in 0..a.len() {
+        let (za, zg) = (
+            z(a[ik], ae[ik], ap[ik], ape[ik]),
+            z(g[ik], ge[ik], gp[ik], gpe[ik]),
+        );
+        eprintln!(
+            "k #{ik}: alpha {:.4} +- {:.4}, predicted {:.4} +- {:.4} (z = {za:.2}); Gamma {:.4e} +- {:.1e}, predicted {:.4e} +- {:.1e} (z = {zg:.2}); harmonic finite box {:.4}, Frey–Nelson {:.4} / {:.4}",
+            a[ik],
+            ae[ik],
+            ap[ik],
+            ape[ik],
+            g[ik],
+            ge[ik],
+            gp[ik],
+            gpe[ik],
+            harmonic[ik],
+            fnl[1],
+            fnl[0]
+        );
+        assert!(za.abs() < 4.0, "k #{ik}: alpha off the prediction");
+        assert!(zg.abs() < 4.0, "k #{ik}: Gamma off the prediction");
+        let zh = z(a[ik], ae[ik], harmonic[ik], 0.0);
+        let zf = z(a[ik], ae[ik], fnl[0], 0.0);
+        eprintln!(
+            "k #{ik}: against the harmonic finite box z = {zh:.1}, Frey–Nelson 2/3 z = {zf:.1} (must fail)"
+        );
+        assert!(
+            zh.abs() > 4.0 && zf.abs() > 4.0,
+            "k #{ik}: harmonic alpha not rejected"
+        );
+    }
+    // Wrong predictions from the same statics file, judged against the same data.
+    for (wrong, by_alpha) in [
+        (&["dynamics.viscosity=1.25"][..], false),
+        (
+            &["dynamics.kinetics=rouse", "dynamics.friction=1.0"][..],
+            true,
+        ),
+    ] {
+        let th = theory(&text, wrong);
+        let t = section(&th, "scattering");
+        let (wp, wpe) = if by_alpha {
+            (data(t, "alpha_prediction"), data(t, "alpha_prediction_err"))
+        } else {
+            (data(t, "gamma_prediction"), data(t, "gamma_prediction_err"))
+        };
+        let (m, me) = if by_alpha { (a, ae) } else { (g, ge) };
+        let zs: Vec<f64> = (0..m.len())
+            .map(|ik| z(m[ik], me[ik], wp[ik], wpe[ik]))
+            .collect();
+        eprintln!("prediction with {wrong:?} (must fail): z = {zs:.1?}");
+        assert!(
+            zs.iter().any(|z| z.abs() > 4.0),
+            "{wrong:?} went undetected"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
