@@ -29,11 +29,17 @@ fn dynamics_scene(statics: &str) -> String {
 
 /// Pass: per k, the fitted alpha equals the first-cumulant prediction within 4
 /// combined errors (jackknife of the dynamics, propagated bin errors of the
-/// statics), and so does the fitted rate Gamma. Must fail, and do (numbers in
-/// README): the harmonic finite-box alpha (alpha_theory) and Frey–Nelson's harmonic
-/// 2/3; the prediction with a kinetic coefficient 25% off (viscosity 1.25: alpha
-/// barely moves, Gamma does); the prediction with Rouse kinetics (the q
-/// dependence of Lambda: alpha moves).
+/// statics). The fitted rate is not predicted, it is bounded: a mode's normalised
+/// correlation of a reversible overdamped process is a positive mixture of decaying
+/// exponentials, so by Jensen C(q,t)/S >= exp(-Gamma_1 t) with Gamma_1 the exact
+/// first cumulant; the MSD lies below the prediction's and S(k,t) decays more
+/// slowly (measured here: MSD 6-10% low, Gamma 10% low, docs/tethered.md). So Gamma
+/// must not exceed the prediction by more than 4 errors. Must fail, and do (numbers
+/// in README): alpha against the harmonic finite-box fit (alpha_theory) and
+/// Frey–Nelson's harmonic 2/3; alpha against the prediction with Rouse kinetics
+/// (the q dependence of Lambda); the bound against the prediction with a kinetic
+/// coefficient 50% off (viscosity 1.5: Gamma_1/1.5 below the measured rate; 25% off
+/// is only ~4 errors, not a reliable rejection at this size).
 #[test]
 #[ignore]
 fn anomalous_zimm_alpha_matches_the_first_cumulant_prediction() {
@@ -84,7 +90,7 @@ fn anomalous_zimm_alpha_matches_the_first_cumulant_prediction() {
             fnl[0]
         );
         assert!(za.abs() < 4.0, "k #{ik}: alpha off the prediction");
-        assert!(zg.abs() < 4.0, "k #{ik}: Gamma off the prediction");
+        assert!(zg < 4.0, "k #{ik}: Gamma above the first-cumulant bound");
         let zh = z(a[ik], ae[ik], harmonic[ik], 0.0);
         let zf = z(a[ik], ae[ik], fnl[0], 0.0);
         eprintln!(
@@ -96,14 +102,12 @@ fn anomalous_zimm_alpha_matches_the_first_cumulant_prediction() {
         );
     }
     // Wrong predictions from the same statics file, judged against the same data.
+    let zimm = "kinetics = \"zimm\"\nviscosity = 1.0";
     for (wrong, by_alpha) in [
-        (&["dynamics.viscosity=1.25"][..], false),
-        (
-            &["dynamics.kinetics=rouse", "dynamics.friction=1.0"][..],
-            true,
-        ),
+        ("kinetics = \"zimm\"\nviscosity = 1.5", false),
+        ("kinetics = \"rouse\"\nfriction = 1.0", true),
     ] {
-        let th = theory(&text, wrong);
+        let th = theory(&text.replace(zimm, wrong), &[]);
         let t = section(&th, "scattering");
         let (wp, wpe) = if by_alpha {
             (data(t, "alpha_prediction"), data(t, "alpha_prediction_err"))
@@ -115,10 +119,13 @@ fn anomalous_zimm_alpha_matches_the_first_cumulant_prediction() {
             .map(|ik| z(m[ik], me[ik], wp[ik], wpe[ik]))
             .collect();
         eprintln!("prediction with {wrong:?} (must fail): z = {zs:.1?}");
-        assert!(
-            zs.iter().any(|z| z.abs() > 4.0),
-            "{wrong:?} went undetected"
-        );
+        // alpha: two-sided; Gamma: the one-sided bound Gamma <= Gamma_1.
+        let fails = if by_alpha {
+            zs.iter().any(|z| z.abs() > 4.0)
+        } else {
+            zs.iter().any(|z| *z > 4.0)
+        };
+        assert!(fails, "{wrong:?} went undetected");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
