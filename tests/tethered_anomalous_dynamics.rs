@@ -3,7 +3,7 @@
 //! Zimm kinetics, against the first-cumulant prediction built from an independent
 //! HMC statics run, and next to Frey–Nelson's anomalous and harmonic values.
 //!
-//! Ignored by default (190 s CPU here, 6.5 min wall on the shared machine). Run with
+//! Ignored by default (200 s CPU here). Run with
 //! `cargo test --test suite tethered_anomalous_dynamics:: -- --ignored --nocapture`.
 
 use crate::common::*;
