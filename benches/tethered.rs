@@ -87,9 +87,14 @@ fn start(p: &Plan, seed: u64) -> (Fields, Noise) {
 // ------------------------------------------------------------------ FFTs
 
 /// The force's 10 transforms, alone: 5 inverse (complex columns, then real rows)
-/// and 5 forward, n x n, the same plans and column-major half-plane layout.
+/// and 5 forward, n x n, the same plans, each a plain 2D real transform of the
+/// half-plane spectrum (column-major, every row gathered for its row transform).
+/// With `cols` < n/2 + 1 only the first `cols` column transforms are taken, the
+/// pruning the force does (the other columns are zero on the way in and not
+/// needed on the way out).
 struct TenFfts {
     n: usize,
+    cols: usize,
     spec: Vec<Complex64>,
     real: Vec<f64>,
     row_c: Vec<Complex64>,
@@ -103,7 +108,7 @@ struct TenFfts {
 }
 
 impl TenFfts {
-    fn new(n: usize) -> Self {
+    fn new(n: usize, cols: usize) -> Self {
         let mut cp = FftPlanner::new();
         let mut rp = RealFftPlanner::<f64>::new();
         let (col_fwd, col_inv) = (cp.plan_fft_forward(n), cp.plan_fft_inverse(n));
@@ -111,6 +116,7 @@ impl TenFfts {
         let z = Complex64::new(0.0, 0.0);
         TenFfts {
             n,
+            cols,
             spec: (0..n * (n / 2 + 1))
                 .map(|i| Complex64::new((i as f64).sin(), 0.0))
                 .collect(),
@@ -132,14 +138,16 @@ impl TenFfts {
     }
     fn inverse(&mut self) {
         let (n, h) = (self.n, self.n / 2);
-        for j in 0..=h {
+        for j in 0..self.cols {
             self.col_inv
                 .process_with_scratch(&mut self.spec[j * n..(j + 1) * n], &mut self.scratch);
         }
+        let zero = Complex64::new(0.0, 0.0);
         for i in 0..n {
-            for j in 0..=h {
+            for j in 0..self.cols {
                 self.row_c[j] = self.spec[j * n + i];
             }
+            self.row_c[self.cols..].fill(zero);
             self.row_c[0].im = 0.0;
             self.row_c[h].im = 0.0;
             self.row_inv
@@ -156,11 +164,11 @@ impl TenFfts {
             self.row_fwd
                 .process_with_scratch(&mut self.row_r, &mut self.row_c, &mut self.rscratch)
                 .unwrap();
-            for j in 0..=h {
+            for j in 0..self.cols {
                 self.spec[j * n + i] = self.row_c[j] * scale;
             }
         }
-        for j in 0..=h {
+        for j in 0..self.cols {
             self.col_fwd
                 .process_with_scratch(&mut self.spec[j * n..(j + 1) * n], &mut self.scratch);
         }
@@ -174,17 +182,29 @@ impl TenFfts {
     }
 }
 
+/// The force's transforms and the step's normals, the two floors of a step.
 fn fft_table() {
     println!("## Tethered step vs its FFTs (on-CPU seconds, best of 5)\n");
     println!(
-        "| n | 10 FFTs | force eval | eval / 10 FFTs | etd1 step | etd1 / 10 FFTs | etd2 step | etd2 / 20 FFTs |"
+        "\"10 FFTs\": 10 full real 2D n x n transforms; \"pruned\": the same with the column passes over the disc columns only, as the force takes them; \"normals\": the 3(n^2 - 1) normals of one step drawn into a buffer.\n"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!(
+        "| n | 10 FFTs | 10 pruned | normals | force eval | eval / 10 FFTs | etd1 step | etd1 / 10 FFTs | etd1 / (10 FFTs + normals) | etd2 step | etd2 / 20 FFTs | etd2 / (20 FFTs + normals) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for n in [32usize, 64, 128, 256] {
-        let mut ffts = TenFfts::new(n);
-        let t_fft = time(|| ffts.ten());
         let ms = ModeSet::new(n, n as f64);
         let force = TetheredForce::new(1.0, 1.0, &ms);
+        let mut ffts = TenFfts::new(n, n / 2 + 1);
+        let t_fft = time(|| ffts.ten());
+        let mut pruned = TenFfts::new(n, force.disc_columns());
+        let t_pruned = time(|| pruned.ten());
+        let mut z = vec![0.0; 3 * (n * n - 1)];
+        let mut zn = Noise::for_replica(7, 0);
+        let t_normals = time(|| {
+            zn.fill(&mut z);
+            black_box(&mut z);
+        });
         let mut w = force.workspace();
         let p1 = plan(&scene(
             n,
@@ -208,14 +228,18 @@ fn fft_table() {
         let t2 = time(|| p2.integrator.advance(&mut x, Gap::Steps(1), &mut noise));
         assert!(x.all_finite());
         println!(
-            "| {n} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {:.2} | {:.3e} | {:.2} |",
+            "| {n} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {:.2} | {:.2} | {:.3e} | {:.2} | {:.2} |",
             t_fft,
+            t_pruned,
+            t_normals,
             t_eval,
             t_eval / t_fft,
             t1,
             t1 / t_fft,
+            t1 / (t_fft + t_normals),
             t2,
-            t2 / (2.0 * t_fft)
+            t2 / (2.0 * t_fft),
+            t2 / (2.0 * t_fft + t_normals)
         );
     }
     println!();

@@ -357,6 +357,44 @@ impl NonlinearIntegrator {
         }
     }
 
+    /// The etd1 map with its normals drawn as they are used, in slices that stay
+    /// in L1 (the linear engine's streaming, [`super::apply_affine`]): the same
+    /// numbers, in the same stream order, as `noise.fill(z)` then
+    /// [`Self::etd1_map`], without the 3n^2 buffer or the per-mode branches.
+    fn etd1_draw(&self, x: &mut Fields, n: &Fields, noise: &mut Noise) {
+        let nc = self.n_complex;
+        for c in &self.coeffs {
+            let (fc, fr) = x.c[c.comp].split_at_mut(nc);
+            let (nfc, nfr) = n.c[c.comp].split_at(nc);
+            let mut k = 0;
+            noise.stream(
+                2 * nc,
+                2 * super::CHUNK,
+                #[inline(always)]
+                |zn| {
+                    let len = zn.len() / 2;
+                    let r = k..k + len;
+                    for ((((z, &d), &c1), &b), (nv, zn)) in fc[r.clone()]
+                        .iter_mut()
+                        .zip(&c.d[r.clone()])
+                        .zip(&c.c1[r.clone()])
+                        .zip(&c.b[r.clone()])
+                        .zip(nfc[r].iter().zip(zn.chunks_exact(2)))
+                    {
+                        z.re = z.re * d - nv.re * c1 + b * zn[0];
+                        z.im = z.im * d - nv.im * c1 + b * zn[1];
+                    }
+                    k += len;
+                },
+            );
+            for (i, (z, nv)) in fr.iter_mut().zip(nfr).enumerate() {
+                let m = nc + i;
+                let re = z.re * c.d[m] - nv.re * c.c1[m] + c.b[m] * noise.normal();
+                *z = Complex64::new(re, 0.0);
+            }
+        }
+    }
+
     /// One step; true when a Monte Carlo move was accepted (always for a dynamics).
     fn step(
         &self,
@@ -379,13 +417,11 @@ impl NonlinearIntegrator {
         match self.scheme {
             NlScheme::Etd1 => {
                 Self::eval(force, x, offset, xe, n0, false);
-                noise.fill(z);
-                self.etd1_map(x, n0, z);
+                self.etd1_draw(x, n0, noise);
             }
             NlScheme::Etd2 => {
                 Self::eval(force, x, offset, xe, n0, false);
-                noise.fill(z);
-                self.etd1_map(x, n0, z);
+                self.etd1_draw(x, n0, noise);
                 Self::eval(force, x, offset, xe, n1, false);
                 for c in &self.coeffs {
                     let (f, a, b) = (&mut x.c[c.comp], &n0.c[c.comp], &n1.c[c.comp]);

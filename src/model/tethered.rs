@@ -270,9 +270,9 @@ impl Model for Tethered {
 #[derive(Clone, Copy, Debug)]
 struct DiscMode {
     m: usize,
-    /// Index in the column-major half plane (col j = kx, row i = ky mod n).
-    idx: usize,
-    /// Index of -q on column kx = 0 (its conjugate is stored there too).
+    /// Row i = ky mod n of the half plane (its column is kx).
+    row: usize,
+    /// Row of -q on column kx = 0 (its conjugate is stored there too).
     conj: Option<usize>,
     qx: f64,
     qy: f64,
@@ -282,6 +282,7 @@ struct DiscMode {
 }
 
 /// The tethered model's nonlinear force on an n x n grid.
+#[derive(Clone)]
 pub struct TetheredForce {
     n: usize,
     mu: f64,
@@ -290,8 +291,12 @@ pub struct TetheredForce {
     young: Option<f64>,
     area: f64,
     cell: f64,
-    modes: usize,
+    /// In packed order (the order of the energy sum).
     disc: Vec<DiscMode>,
+    /// Indices into `disc` of column kx = j, for the `cols` columns that meet the disc.
+    by_col: Vec<Vec<u32>>,
+    /// Runs of packed modes outside the disc (their force is zero).
+    outside: Vec<std::ops::Range<usize>>,
     row_fwd: Arc<dyn RealToComplex<f64>>,
     row_inv: Arc<dyn ComplexToReal<f64>>,
     col_fwd: Arc<dyn Fft<f64>>,
@@ -301,7 +306,7 @@ pub struct TetheredForce {
 impl TetheredForce {
     pub fn new(mu: f64, lambda: f64, ms: &ModeSet) -> Self {
         let n = ms.n;
-        let disc = (0..ms.len())
+        let disc: Vec<DiscMode> = (0..ms.len())
             .filter(|&m| Tethered::in_disc(n, ms.k[m]))
             .map(|m| {
                 let (i, j) = ms.rfft_index[m];
@@ -309,7 +314,7 @@ impl TetheredForce {
                 let q = ms.q[m];
                 DiscMode {
                     m,
-                    idx: j * n + i,
+                    row: i,
                     conj,
                     qx: ms.qx[m],
                     qy: ms.qy[m],
@@ -318,6 +323,22 @@ impl TetheredForce {
                 }
             })
             .collect();
+        let cols = disc
+            .iter()
+            .map(|d| ms.rfft_index[d.m].1 + 1)
+            .max()
+            .unwrap_or(1);
+        let mut by_col = vec![Vec::new(); cols];
+        for (k, d) in disc.iter().enumerate() {
+            by_col[ms.rfft_index[d.m].1].push(k as u32);
+        }
+        let mut outside: Vec<std::ops::Range<usize>> = Vec::new();
+        for m in (0..ms.len()).filter(|&m| !Tethered::in_disc(n, ms.k[m])) {
+            match outside.last_mut() {
+                Some(r) if r.end == m => r.end = m + 1,
+                _ => outside.push(m..m + 1),
+            }
+        }
         let mut rp = RealFftPlanner::<f64>::new();
         let mut cp = FftPlanner::new();
         TetheredForce {
@@ -327,8 +348,9 @@ impl TetheredForce {
             young: None,
             area: ms.area,
             cell: ms.area / (n * n) as f64,
-            modes: ms.len(),
             disc,
+            by_col,
+            outside,
             row_fwd: rp.plan_fft_forward(n),
             row_inv: rp.plan_fft_inverse(n),
             col_fwd: cp.plan_fft_forward(n),
@@ -349,12 +371,19 @@ impl TetheredForce {
     pub fn disc_modes(&self) -> usize {
         self.disc.len()
     }
+
+    /// Columns kx = 0..cols of the half plane that meet the disc: the only ones
+    /// whose column transforms the force computes (the others are zero on the
+    /// way in and not needed on the way out).
+    pub fn disc_columns(&self) -> usize {
+        self.by_col.len()
+    }
 }
 
 impl NonlinearForce for TetheredForce {
     fn workspace(&self) -> Box<dyn ForceWork> {
         let n = self.n;
-        let half = n * (n / 2 + 1);
+        let cols = self.by_col.len();
         let z = Complex64::new(0.0, 0.0);
         let scratch = self
             .col_fwd
@@ -365,53 +394,100 @@ impl NonlinearForce for TetheredForce {
             .get_scratch_len()
             .max(self.row_inv.get_scratch_len());
         Box::new(TetheredWork {
-            f: TetheredForce {
-                n,
-                mu: self.mu,
-                lambda: self.lambda,
-                young: self.young,
-                area: self.area,
+            f: self.clone(),
+            t: RowFfts {
+                fwd: self.row_fwd.clone(),
+                inv: self.row_inv.clone(),
+                norm: 1.0 / self.area,
                 cell: self.cell,
-                modes: self.modes,
-                disc: self.disc.clone(),
-                row_fwd: self.row_fwd.clone(),
-                row_inv: self.row_inv.clone(),
-                col_fwd: self.col_fwd.clone(),
-                col_inv: self.col_inv.clone(),
+                row_c: vec![z; n / 2 + 1],
+                rscratch: vec![z; rscratch],
             },
-            spec: std::array::from_fn(|_| vec![z; half]),
-            real: std::array::from_fn(|_| vec![0.0; n * n]),
-            row_c: vec![z; n / 2 + 1],
-            row_r: vec![0.0; n],
+            mid: std::array::from_fn(|_| vec![z; n * cols]),
+            grad: std::array::from_fn(|_| vec![0.0; n * n]),
+            col: std::array::from_fn(|_| vec![z; n]),
+            rows: std::array::from_fn(|_| vec![0.0; n]),
             scratch: vec![z; scratch],
-            rscratch: vec![z; rscratch],
+            terms: vec![0.0; self.disc.len()],
         })
     }
     fn describe(&self) -> Vec<String> {
         vec![format!(
-            "nonlinear force{} pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 FFTs of {n}x{n} per force evaluation",
+            "nonlinear force{} pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 real 2D FFTs of {n}x{n} per force evaluation (column passes only over the {} columns kx that meet the disc)",
             if self.young.is_some() {
                 " (h only: stress Y P^T(k) Phi_k of the transverse strain Phi = P^T A)"
             } else {
                 ""
             },
             self.disc.len(),
+            self.by_col.len(),
             n = self.n
         )]
     }
 }
 
+/// Per-replica buffers of the force. The 2D transforms are split into column
+/// passes (complex, over ky, only the `cols` columns kx that meet the disc) and
+/// row passes (real, over x), and every per-mode or per-point step is done
+/// inside a pass while its column or row is in L1: the disc modes are
+/// gathered into and read out of single columns, the real-space products are
+/// taken row by row. Each number is the one a plain transform of the
+/// zero-padded half-plane spectrum would give (same plans, same inputs).
 struct TetheredWork {
     f: TetheredForce,
-    /// Half-plane spectra (column-major): 0 h_x, 1 h_y, 2..5 A_xx, A_yy, A_xy,
-    /// 5..8 the stress sigma_xx, sigma_yy, sigma_xy of the disc.
-    spec: [Vec<Complex64>; 8],
-    /// Real-space grids, row-major [y][x]: 0 h_x, 1 h_y, 2..5 A then sigma.
-    real: [Vec<f64>; 5],
-    row_c: Vec<Complex64>,
-    row_r: Vec<f64>,
+    t: RowFfts,
+    /// Row-major half-plane spectra, columns kx < cols only (row stride cols):
+    /// 0, 1 the height gradient, later V; 2..5 A_xx, A_yy, A_xy, later the stress.
+    mid: [Vec<Complex64>; 5],
+    /// Real-space height gradient h_x, h_y, row-major [y][x] (overwritten by V).
+    grad: [Vec<f64>; 2],
+    /// Column buffers: 0..3 the transformed A columns, 3..6 the stress columns.
+    col: [Vec<Complex64>; 6],
+    /// Real-space rows: A, then the stress.
+    rows: [Vec<f64>; 3],
     scratch: Vec<Complex64>,
+    /// Energy per disc mode, summed in packed order.
+    terms: Vec<f64>,
+}
+
+/// The real row transforms with their buffers.
+struct RowFfts {
+    fwd: Arc<dyn RealToComplex<f64>>,
+    inv: Arc<dyn ComplexToReal<f64>>,
+    /// 1/A (inverse) and the cell area a^2 (forward).
+    norm: f64,
+    cell: f64,
+    row_c: Vec<Complex64>,
     rscratch: Vec<Complex64>,
+}
+
+impl RowFfts {
+    /// out <- (1/A) sum_kx mid_row e^{ikx x} for one row (the real inverse
+    /// transform of a Hermitian half row, zero beyond the disc columns).
+    fn inverse(&mut self, mid_row: &[Complex64], out: &mut [f64]) {
+        let cols = mid_row.len();
+        let h = self.row_c.len() - 1;
+        self.row_c[..cols].copy_from_slice(mid_row);
+        self.row_c[cols..].fill(Complex64::new(0.0, 0.0));
+        self.row_c[0].im = 0.0;
+        self.row_c[h].im = 0.0;
+        self.inv
+            .process_with_scratch(&mut self.row_c, out, &mut self.rscratch)
+            .expect("buffer lengths fixed at construction");
+        let norm = self.norm;
+        out.iter_mut().for_each(|v| *v *= norm);
+    }
+
+    /// mid_row <- a^2 sum_x inp e^{-ikx x} for kx < cols (`inp` is destroyed).
+    fn forward(&mut self, inp: &mut [f64], mid_row: &mut [Complex64]) {
+        self.fwd
+            .process_with_scratch(inp, &mut self.row_c, &mut self.rscratch)
+            .expect("buffer lengths fixed at construction");
+        let cell = self.cell;
+        for (o, v) in mid_row.iter_mut().zip(&self.row_c) {
+            *o = *v * cell;
+        }
+    }
 }
 
 #[inline]
@@ -419,90 +495,78 @@ fn i_times(q: f64, z: Complex64) -> Complex64 {
     Complex64::new(-q * z.im, q * z.re)
 }
 
-impl TetheredWork {
-    /// real[r] = (1/A) sum_q x_q e^{iqr} from spec[k] (which is destroyed).
-    fn inverse(&mut self, k: usize, r: usize) {
-        let n = self.f.n;
-        let h = n / 2;
-        let spec = &mut self.spec[k];
-        for j in 0..=h {
-            self.f
-                .col_inv
-                .process_with_scratch(&mut spec[j * n..(j + 1) * n], &mut self.scratch);
-        }
-        let norm = 1.0 / self.f.area;
-        let out = &mut self.real[r];
-        for i in 0..n {
-            for j in 0..=h {
-                self.row_c[j] = spec[j * n + i];
-            }
-            self.row_c[0].im = 0.0;
-            self.row_c[h].im = 0.0;
-            self.f
-                .row_inv
-                .process_with_scratch(&mut self.row_c, &mut self.row_r, &mut self.rscratch)
-                .expect("buffer lengths fixed at construction");
-            for (o, v) in out[i * n..(i + 1) * n].iter_mut().zip(&self.row_r) {
-                *o = v * norm;
-            }
-        }
-    }
-
-    /// spec[k] = a^2 sum_r x(r) e^{-iqr} from real[r].
-    fn forward(&mut self, r: usize, k: usize) {
-        let n = self.f.n;
-        let h = n / 2;
-        let spec = &mut self.spec[k];
-        let inp = &self.real[r];
-        for i in 0..n {
-            self.row_r.copy_from_slice(&inp[i * n..(i + 1) * n]);
-            self.f
-                .row_fwd
-                .process_with_scratch(&mut self.row_r, &mut self.row_c, &mut self.rscratch)
-                .expect("buffer lengths fixed at construction");
-            for j in 0..=h {
-                spec[j * n + i] = self.row_c[j] * self.f.cell;
-            }
-        }
-        for j in 0..=h {
-            self.f
-                .col_fwd
-                .process_with_scratch(&mut spec[j * n..(j + 1) * n], &mut self.scratch);
-        }
+fn put(col: &mut [Complex64], d: &DiscMode, z: Complex64) {
+    col[d.row] = z;
+    if let Some(c) = d.conj {
+        col[c] = z.conj();
     }
 }
 
-fn put(spec: &mut [Complex64], d: &DiscMode, z: Complex64) {
-    spec[d.idx] = z;
-    if let Some(c) = d.conj {
-        spec[c] = z.conj();
+/// col <- column j of the row-major `mid` (row stride `cols`).
+fn gather(col: &mut [Complex64], mid: &[Complex64], j: usize, cols: usize) {
+    for (c, v) in col.iter_mut().zip(mid[j..].iter().step_by(cols)) {
+        *c = *v;
+    }
+}
+
+/// Column j of the row-major `mid` <- col.
+fn scatter(mid: &mut [Complex64], col: &[Complex64], j: usize, cols: usize) {
+    for (v, c) in mid[j..].iter_mut().step_by(cols).zip(col) {
+        *v = *c;
+    }
+}
+
+impl TetheredWork {
+    /// Zero the force outside the disc (and on the phonons of the h-only model).
+    fn clear(&self, out: &mut Fields) {
+        let zero = Complex64::new(0.0, 0.0);
+        for (c, o) in out.c.iter_mut().enumerate() {
+            if c == 0 || (self.f.young.is_none() && c < 3) {
+                for r in &self.f.outside {
+                    o[r.clone()].fill(zero);
+                }
+            } else {
+                o.fill(zero);
+            }
+        }
     }
 }
 
 impl ForceWork for TetheredWork {
     fn eval(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
         let (mu, lam) = (self.f.mu, self.f.lambda);
+        let (n, cols) = (self.f.n, self.f.by_col.len());
         let zero = Complex64::new(0.0, 0.0);
-        for o in out.c.iter_mut() {
-            o.iter_mut().for_each(|z| *z = zero);
+        self.clear(out);
+        // 1. Height gradient of the disc modes -> real space (2 inverse FFTs):
+        //    column pass, disc modes gathered straight into the column.
+        for j in 0..cols {
+            let [gx, gy, ..] = &mut self.col;
+            gx.fill(zero);
+            gy.fill(zero);
+            for &k in &self.f.by_col[j] {
+                let d = &self.f.disc[k as usize];
+                let h = x.c[0][d.m];
+                put(gx, d, i_times(d.qx, h));
+                put(gy, d, i_times(d.qy, h));
+            }
+            for (g, col) in [&mut *gx, &mut *gy].into_iter().enumerate() {
+                self.f.col_inv.process_with_scratch(col, &mut self.scratch);
+                scatter(&mut self.mid[g], col, j, cols);
+            }
         }
-        for k in [0, 1, 5, 6, 7] {
-            self.spec[k].iter_mut().for_each(|z| *z = zero);
-        }
-        // 1. Height gradient of the disc modes -> real space (2 inverse FFTs).
-        for d in &self.f.disc {
-            let h = x.c[0][d.m];
-            put(&mut self.spec[0], d, i_times(d.qx, h));
-            put(&mut self.spec[1], d, i_times(d.qy, h));
-        }
-        self.inverse(0, 0);
-        self.inverse(1, 1);
-        // 2. A_ij = d_i h d_j h / 2 -> Fourier (3 forward); its disc modes are S_ij.
-        {
-            let [hx, hy, axx, ayy, axy] = &mut self.real;
-            for ((((gx, gy), a), b), c) in hx
+        // Row pass, then A_ij = d_i h d_j h / 2 row by row -> row pass of 3 forward FFTs.
+        for i in 0..n {
+            let rr = i * n..(i + 1) * n;
+            let mr = i * cols..(i + 1) * cols;
+            for g in 0..2 {
+                self.t
+                    .inverse(&self.mid[g][mr.clone()], &mut self.grad[g][rr.clone()]);
+            }
+            let [axx, ayy, axy] = &mut self.rows;
+            for ((((gx, gy), a), b), c) in self.grad[0][rr.clone()]
                 .iter()
-                .zip(hy.iter())
+                .zip(&self.grad[1][rr.clone()])
                 .zip(axx.iter_mut())
                 .zip(ayy.iter_mut())
                 .zip(axy.iter_mut())
@@ -511,78 +575,90 @@ impl ForceWork for TetheredWork {
                 *b = 0.5 * gy * gy;
                 *c = 0.5 * gx * gy;
             }
+            for a in 0..3 {
+                self.t
+                    .forward(&mut self.rows[a], &mut self.mid[2 + a][mr.clone()]);
+            }
         }
-        self.forward(2, 2);
-        self.forward(3, 3);
-        self.forward(4, 4);
-        // 3. Per disc mode: linear strain e_ij, stress, phonon force, energy.
-        let mut en = 0.0;
+        // 2. Column pass: the disc modes of A are S_ij; per disc mode the linear
+        //    strain e_ij, stress, phonon force and energy; the stress columns go
+        //    straight back through the inverse column transform (3 of them).
         let re = |a: Complex64, b: Complex64| a.re * b.re + a.im * b.im;
-        if let Some(y) = self.f.young {
-            // Effective model: stress Y Phi P^T_ij, Phi = P^T_ij S_ij (P^T = 1 - khat khat).
-            for d in &self.f.disc {
-                let (sxx, syy, sxy) = (
-                    self.spec[2][d.idx],
-                    self.spec[3][d.idx],
-                    self.spec[4][d.idx],
-                );
+        for j in 0..cols {
+            let [sa, sb, sc, ta, tb, tc] = &mut self.col;
+            for (a, col) in [&mut *sa, &mut *sb, &mut *sc].into_iter().enumerate() {
+                gather(col, &self.mid[2 + a], j, cols);
+                self.f.col_fwd.process_with_scratch(col, &mut self.scratch);
+            }
+            ta.fill(zero);
+            tb.fill(zero);
+            tc.fill(zero);
+            for &k in &self.f.by_col[j] {
+                let d = &self.f.disc[k as usize];
+                let (sxx, syy, sxy) = (sa[d.row], sb[d.row], sc[d.row]);
                 let (cx, cy) = (d.cx, d.cy);
-                let phi = sxx * (cy * cy) + syy * (cx * cx) - sxy * (2.0 * cx * cy);
-                let t = phi * y;
-                put(&mut self.spec[5], d, t * (cy * cy));
-                put(&mut self.spec[6], d, t * (cx * cx));
-                put(&mut self.spec[7], d, -t * (cx * cy));
+                if let Some(y) = self.f.young {
+                    // Effective model: stress Y Phi P^T_ij, Phi = P^T_ij S_ij (P^T = 1 - khat khat).
+                    let phi = sxx * (cy * cy) + syy * (cx * cx) - sxy * (2.0 * cx * cy);
+                    let t = phi * y;
+                    put(ta, d, t * (cy * cy));
+                    put(tb, d, t * (cx * cx));
+                    put(tc, d, -t * (cx * cy));
+                    if energy {
+                        // (Y/2)|Phi|^2 for q and -q.
+                        self.terms[k as usize] = y * phi.norm_sqr();
+                    }
+                    continue;
+                }
+                let (ul, ut) = (x.c[1][d.m], x.c[2][d.m]);
+                let ux = ul * d.cx - ut * d.cy;
+                let uy = ul * d.cy + ut * d.cx;
+                let exx = i_times(d.qx, ux);
+                let eyy = i_times(d.qy, uy);
+                let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
+                let strs = sxx + syy;
+                // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
+                let txx = 2.0 * mu * sxx + lam * strs;
+                let tyy = 2.0 * mu * syy + lam * strs;
+                let txy = 2.0 * mu * sxy;
+                let fx = -i_times(d.qx, txx) - i_times(d.qy, txy);
+                let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
+                out.c[1][d.m] = fx * d.cx + fy * d.cy;
+                out.c[2][d.m] = -fx * d.cy + fy * d.cx;
+                // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
+                let tr = exx + eyy + strs;
+                put(ta, d, 2.0 * mu * (exx + sxx) + lam * tr);
+                put(tb, d, 2.0 * mu * (eyy + syy) + lam * tr);
+                put(tc, d, 2.0 * mu * (exy + sxy));
                 if energy {
-                    // (Y/2)|Phi|^2 for q and -q.
-                    en += y * phi.norm_sqr();
+                    // (1/A) sum over the full plane; each packed disc mode is q and -q.
+                    let tre = exx + eyy;
+                    self.terms[k as usize] = 2.0
+                        * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
+                            + lam * re(tre, strs)
+                            + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
+                            + 0.5 * lam * strs.norm_sqr());
                 }
             }
-        }
-        for d in self.f.disc.iter().filter(|_| self.f.young.is_none()) {
-            let (ul, ut) = (x.c[1][d.m], x.c[2][d.m]);
-            let ux = ul * d.cx - ut * d.cy;
-            let uy = ul * d.cy + ut * d.cx;
-            let exx = i_times(d.qx, ux);
-            let eyy = i_times(d.qy, uy);
-            let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
-            let (sxx, syy, sxy) = (
-                self.spec[2][d.idx],
-                self.spec[3][d.idx],
-                self.spec[4][d.idx],
-            );
-            let strs = sxx + syy;
-            // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
-            let txx = 2.0 * mu * sxx + lam * strs;
-            let tyy = 2.0 * mu * syy + lam * strs;
-            let txy = 2.0 * mu * sxy;
-            let fx = -i_times(d.qx, txx) - i_times(d.qy, txy);
-            let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
-            out.c[1][d.m] = fx * d.cx + fy * d.cy;
-            out.c[2][d.m] = -fx * d.cy + fy * d.cx;
-            // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
-            let tr = exx + eyy + strs;
-            put(&mut self.spec[5], d, 2.0 * mu * (exx + sxx) + lam * tr);
-            put(&mut self.spec[6], d, 2.0 * mu * (eyy + syy) + lam * tr);
-            put(&mut self.spec[7], d, 2.0 * mu * (exy + sxy));
-            if energy {
-                // (1/A) sum over the full plane; each packed disc mode is q and -q.
-                let tre = exx + eyy;
-                en += 2.0
-                    * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
-                        + lam * re(tre, strs)
-                        + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
-                        + 0.5 * lam * strs.norm_sqr());
+            for (a, col) in [&mut *ta, &mut *tb, &mut *tc].into_iter().enumerate() {
+                self.f.col_inv.process_with_scratch(col, &mut self.scratch);
+                scatter(&mut self.mid[2 + a], col, j, cols);
             }
         }
-        // 4. V_j = sigma_ij d_i h in real space (3 inverse, 2 forward); F_h = -i q_j V_j.
-        self.inverse(5, 2);
-        self.inverse(6, 3);
-        self.inverse(7, 4);
-        {
-            let [hx, hy, sxx, syy, sxy] = &mut self.real;
-            for ((((gx, gy), a), b), c) in hx
+        // 3. Row pass: the stress in real space, V_j = sigma_ij d_i h row by row,
+        //    its row forward transforms (3 inverse, 2 forward in all).
+        for i in 0..n {
+            let rr = i * n..(i + 1) * n;
+            let mr = i * cols..(i + 1) * cols;
+            for a in 0..3 {
+                self.t
+                    .inverse(&self.mid[2 + a][mr.clone()], &mut self.rows[a]);
+            }
+            let [sxx, syy, sxy] = &self.rows;
+            let [hx, hy] = &mut self.grad;
+            for ((((gx, gy), a), b), c) in hx[rr.clone()]
                 .iter_mut()
-                .zip(hy.iter_mut())
+                .zip(hy[rr.clone()].iter_mut())
                 .zip(sxx.iter())
                 .zip(syy.iter())
                 .zip(sxy.iter())
@@ -592,17 +668,33 @@ impl ForceWork for TetheredWork {
                 *gx = vx;
                 *gy = vy;
             }
+            for g in 0..2 {
+                self.t
+                    .forward(&mut self.grad[g][rr.clone()], &mut self.mid[g][mr.clone()]);
+            }
         }
-        self.forward(0, 0);
-        self.forward(1, 1);
-        for d in &self.f.disc {
-            let (vx, vy) = (self.spec[0][d.idx], self.spec[1][d.idx]);
-            out.c[0][d.m] = -i_times(d.qx, vx) - i_times(d.qy, vy);
+        // 4. Column pass of V; F_h = -i q_j V_j on the disc.
+        for j in 0..cols {
+            let [vx, vy, ..] = &mut self.col;
+            for (g, col) in [&mut *vx, &mut *vy].into_iter().enumerate() {
+                gather(col, &self.mid[g], j, cols);
+                self.f.col_fwd.process_with_scratch(col, &mut self.scratch);
+            }
+            for &k in &self.f.by_col[j] {
+                let d = &self.f.disc[k as usize];
+                out.c[0][d.m] = -i_times(d.qx, vx[d.row]) - i_times(d.qy, vy[d.row]);
+            }
+        }
+        if !energy {
+            return 0.0;
+        }
+        let mut en = 0.0;
+        for t in &self.terms {
+            en += t;
         }
         en / self.f.area
     }
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
