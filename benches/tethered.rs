@@ -157,7 +157,7 @@ impl TenFfts {
         }
     }
     fn forward(&mut self) {
-        let (n, h) = (self.n, self.n / 2);
+        let n = self.n;
         let scale = 1.0 / (n * n) as f64;
         for i in 0..n {
             self.row_r.copy_from_slice(&self.real[i * n..(i + 1) * n]);
