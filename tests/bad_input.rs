@@ -526,6 +526,36 @@ const CASES: &[(&str, &str, &str)] = &[
 /// In range, but refused for memory. See `memory_refusal` (ignored for now).
 const MEMORY_CASE: (&str, &str, &str) = ("n_memory.toml", "box.n = 60000", "GiB");
 
+/// Fails with every problem found, one per line.
+fn assert_no_problems(failures: &[String]) {
+    assert!(
+        failures.is_empty(),
+        "{} problems:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
+}
+
+/// The case table `table` lists each .toml file of tests/bad_scenes/`folder`
+/// once and nothing else; returns the files, sorted.
+fn table_matches_folder(mut listed: Vec<&str>, folder: &str, table: &str) -> Vec<String> {
+    listed.sort_unstable();
+    let n = listed.len();
+    listed.dedup();
+    assert_eq!(n, listed.len(), "{table}: a file is listed twice");
+    let mut files: Vec<String> = std::fs::read_dir(scene_path(folder))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|f| f.ends_with(".toml"))
+        .collect();
+    files.sort_unstable();
+    assert_eq!(
+        files, listed,
+        "tests/bad_scenes/{folder} and {table} differ"
+    );
+    files
+}
+
 fn scene_path(file: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("tests/bad_scenes")
@@ -636,12 +666,7 @@ fn bad_scenes_exit_2_with_one_line() {
         .map(|e| e.unwrap().file_name())
         .collect();
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(
-        failures.is_empty(),
-        "{} problems:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    assert_no_problems(&failures);
     assert!(left.is_empty(), "files left in the output folder: {left:?}");
 }
 
@@ -659,18 +684,8 @@ fn memory_refusal() {
 #[test]
 fn corpus_is_well_formed() {
     // The table and the folder agree.
-    let mut listed: Vec<&str> = CASES.iter().map(|c| c.0).chain([MEMORY_CASE.0]).collect();
-    listed.sort_unstable();
-    let n = listed.len();
-    listed.dedup();
-    assert_eq!(n, listed.len(), "a file is listed twice");
-    let mut files: Vec<String> = std::fs::read_dir(scene_path(""))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|f| f.ends_with(".toml"))
-        .collect();
-    files.sort_unstable();
-    assert_eq!(files, listed, "tests/bad_scenes/ and CASES differ");
+    let listed = CASES.iter().map(|c| c.0).chain([MEMORY_CASE.0]).collect();
+    let files = table_matches_folder(listed, "", "CASES");
     for f in &files {
         let text = std::fs::read_to_string(scene_path(f)).unwrap();
         assert!(
@@ -1189,31 +1204,14 @@ fn bad_dispersion_scenes_exit_2_with_one_line() {
     }
     let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(
-        failures.is_empty(),
-        "{} problems:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
+    assert_no_problems(&failures);
     assert!(left.is_empty(), "files left in the output folder");
 }
 
 #[test]
 fn dispersion_corpus_is_well_formed() {
-    let mut listed: Vec<&str> = DISPERSION_CASES.iter().map(|c| c.0).collect();
-    listed.sort_unstable();
-    let n = listed.len();
-    listed.dedup();
-    assert_eq!(n, listed.len(), "a file is listed twice");
-    let mut files: Vec<String> = std::fs::read_dir(scene_path("dispersion"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    files.sort_unstable();
-    assert_eq!(
-        files, listed,
-        "tests/bad_scenes/dispersion/ and DISPERSION_CASES differ"
-    );
+    let listed = DISPERSION_CASES.iter().map(|c| c.0).collect();
+    let files = table_matches_folder(listed, "dispersion", "DISPERSION_CASES");
     for f in &files {
         let text = std::fs::read_to_string(dispersion_scene(f)).unwrap();
         assert!(
@@ -1361,22 +1359,11 @@ fn bad_cylinder_scenes_exit_2_with_one_line() {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(
-        failures.is_empty(),
-        "{} problems:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
-    let mut listed: Vec<&str> = CYLINDER_CASES.iter().map(|c| c.0).collect();
-    listed.sort_unstable();
-    let mut files: Vec<String> = std::fs::read_dir(scene_path("cylinder"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    files.sort_unstable();
-    assert_eq!(
-        files, listed,
-        "tests/bad_scenes/cylinder/ and CYLINDER_CASES differ"
+    assert_no_problems(&failures);
+    table_matches_folder(
+        CYLINDER_CASES.iter().map(|c| c.0).collect(),
+        "cylinder",
+        "CYLINDER_CASES",
     );
 }
 
@@ -1526,21 +1513,10 @@ fn bad_area_scenes_exit_2_with_one_line() {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
-    assert!(
-        failures.is_empty(),
-        "{} problems:\n{}",
-        failures.len(),
-        failures.join("\n")
-    );
-    let mut listed: Vec<&str> = AREA_CASES.iter().map(|c| c.0).collect();
-    listed.sort_unstable();
-    let mut files: Vec<String> = std::fs::read_dir(scene_path("area"))
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .collect();
-    files.sort_unstable();
-    assert_eq!(
-        files, listed,
-        "tests/bad_scenes/area/ and AREA_CASES differ"
+    assert_no_problems(&failures);
+    table_matches_folder(
+        AREA_CASES.iter().map(|c| c.0).collect(),
+        "area",
+        "AREA_CASES",
     );
 }
