@@ -837,7 +837,8 @@ fn env_list<T: std::str::FromStr>(name: &str, default: Vec<T>) -> Vec<T> {
 /// The sampler table, per n in `TETHERED_N` (default 32; e.g. `TETHERED_N=64,128`).
 /// Other knobs: `TETHERED_ETD2_DT` (dt ladder of etd2), `TETHERED_ETD2_STEPS`
 /// (etd2 steps measured at n = 32), `TETHERED_FMC_SECONDS` (CPU budget of the
-/// single-mode FMC sweeps for n > 32, default 120), `TETHERED_SAMPLERS` (which of
+/// single-mode FMC sweeps for n > 32, default 120), `TETHERED_FMC_SWEEPS` (at most
+/// this many measured FMC sweeps at every n, default 4000), `TETHERED_SAMPLERS` (which of
 /// mala, etd2, fmc run beside the hmc reference; default all).
 ///
 /// Step sizes are retuned per n. A Metropolis-adjusted move is accepted with
@@ -857,6 +858,7 @@ fn samplers_table() {
     let n_list: Vec<usize> = env_list("TETHERED_N", vec![32]);
     let dts: Vec<f64> = env_list("TETHERED_ETD2_DT", vec![0.1, 0.05, 0.025]);
     let fmc_budget: f64 = env_list("TETHERED_FMC_SECONDS", vec![120.0])[0];
+    let fmc_sweeps: usize = env_list("TETHERED_FMC_SWEEPS", vec![4000])[0];
     // hmc (the reference) always runs; the others can be left out to rerun a part.
     let others: Vec<String> = env_list(
         "TETHERED_SAMPLERS",
@@ -986,9 +988,9 @@ fn samplers_table() {
         // From the HMC chain's last state (its phonons are exact draws given h,
         // so all three fields are in equilibrium): a short burn suffices.
         let (max_sweeps, budget) = if n <= 32 {
-            (4000, f64::INFINITY)
+            (fmc_sweeps, f64::INFINITY)
         } else {
-            (4000, fmc_budget)
+            (fmc_sweeps, fmc_budget)
         };
         if with("fmc") {
             run_fmc(&mala, mu, max_sweeps, budget, 20, 14, Some(&reference.last))
