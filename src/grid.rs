@@ -28,7 +28,7 @@ pub struct ModeSet {
 
 impl ModeSet {
     pub fn new(n: usize, length: f64) -> Self {
-        assert!(n >= 4 && n % 2 == 0);
+        assert!(n >= 4 && n.is_multiple_of(2));
         let h = n / 2;
         let mut complex = Vec::new();
         let mut real = Vec::new();

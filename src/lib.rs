@@ -4,6 +4,9 @@
 //! integrator, observers) -> [`ensemble::run`] over replicas -> reduced
 //! [`observe::Section`]s -> HDF5 ([`io::h5`]) and the summary ([`report`]).
 
+// Tests written `!(x > 0.0)` are deliberate: unlike `x <= 0.0` they also catch NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod area;
 pub mod checkpoint;
 pub mod cli;

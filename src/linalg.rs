@@ -16,7 +16,7 @@ pub struct Mat {
 impl Mat {
     pub fn zeros(dim: usize) -> Self {
         assert!(
-            dim >= 1 && dim <= MAX_DIM,
+            (1..=MAX_DIM).contains(&dim),
             "block dimension {dim} out of range"
         );
         Mat {

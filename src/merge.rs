@@ -265,10 +265,10 @@ pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Resul
     // The scene as the slices recorded it (with its original file name and --set
     // overrides), not as re-read here.
     for (k, v) in meta.strings.iter_mut() {
-        if k == "scene" || k == "overrides" {
-            if let Some(x) = ps[0].reader.root_string(k) {
-                *v = x;
-            }
+        if (k == "scene" || k == "overrides")
+            && let Some(x) = ps[0].reader.root_string(k)
+        {
+            *v = x;
         }
     }
     meta.numbers

@@ -142,8 +142,20 @@ fn panel(p: &Panel, x0: f64) -> String {
     s
 }
 
-/// What each known section draws: (group, title, x, y, y error, theory, x label, y label).
-const PANELS: &[(&str, &str, &str, &str, &str, &str, &str, &str)] = &[
+/// (group, title, x, y, y error, theory, x label, y label) of one panel.
+type PanelSpec = (
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+    &'static str,
+);
+
+/// What each known section draws.
+const PANELS: &[PanelSpec] = &[
     (
         "spectrum",
         "static spectrum",

@@ -1328,15 +1328,15 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         let (every, max_lag) = r.lagged("observe.scattering", steps)?;
         let fit_t_min = r.f64_opt("observe.scattering.fit_t_min", Range::Positive)?;
         let fit_t_max = r.f64_opt("observe.scattering.fit_t_max", Range::Positive)?;
-        if let (Some(a), Some(b)) = (fit_t_min, fit_t_max) {
-            if a >= b {
-                let v = r.lookup("observe.scattering.fit_t_max").unwrap();
-                return Err(r.bad(
-                    "observe.scattering.fit_t_max",
-                    v,
-                    &format!("> observe.scattering.fit_t_min = {a:e}"),
-                ));
-            }
+        if let (Some(a), Some(b)) = (fit_t_min, fit_t_max)
+            && a >= b
+        {
+            let v = r.lookup("observe.scattering.fit_t_max").unwrap();
+            return Err(r.bad(
+                "observe.scattering.fit_t_max",
+                v,
+                &format!("> observe.scattering.fit_t_min = {a:e}"),
+            ));
         }
         let statics = match r.get("observe.scattering.statics") {
             None => None,

@@ -113,11 +113,14 @@ impl Explicit {
             }
             let a = blk.mdt.get(m);
             let g = blk.g.get(m);
+            // Small dense matrix-vector products: indices read like the formula.
+            #[allow(clippy::needless_range_loop)]
             for i in 0..dim {
                 for j in 0..dim {
                     eta[i] += z[j] * g.a[i][j];
                 }
             }
+            #[allow(clippy::needless_range_loop)]
             let drift = |v: &[Complex64; MAX_DIM]| {
                 let mut r = [zero; MAX_DIM];
                 for i in 0..dim {

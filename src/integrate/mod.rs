@@ -112,10 +112,10 @@ impl BlockOps {
 /// G with G G^T = sym(Lambda): the Cholesky factor of a symmetric positive definite
 /// mobility, else the square root of the (semidefinite) dissipative part.
 pub fn noise_factor(lam: &Mat) -> Mat {
-    if lam.is_symmetric() {
-        if let Some(c) = lam.cholesky() {
-            return c;
-        }
+    if lam.is_symmetric()
+        && let Some(c) = lam.cholesky()
+    {
+        return c;
     }
     lam.add(&lam.transpose()).scale(0.5).psd_sqrt()
 }

@@ -25,15 +25,15 @@ pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
             path.display()
         )));
     }
-    if let Some(dir) = path.parent() {
-        if !dir.as_os_str().is_empty() {
-            std::fs::create_dir_all(dir).map_err(|e| {
-                Error::runtime(format!(
-                    "{}: cannot create the output folder: {e}",
-                    dir.display()
-                ))
-            })?;
-        }
+    if let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
+    {
+        std::fs::create_dir_all(dir).map_err(|e| {
+            Error::runtime(format!(
+                "{}: cannot create the output folder: {e}",
+                dir.display()
+            ))
+        })?;
     }
     let tmp = temp_path(path);
     std::fs::write(&tmp, b"")

@@ -505,7 +505,7 @@ impl ObserverSpec for ScatteringSpec {
             .push(("fit_gamma_err".into(), Data::F64(gamma_err.clone())));
         sec.attrs.push(("blocks".into(), part.n_blocks() as f64));
         let th = self.theory_fits();
-        let zg_holder;
+
         let mut r = format!(
             "Intermediate scattering S(k,t) = {} ({} windows of {} lags, one time origin each, in {} blocks)\n  fit window t = {}\n",
             if self.inplane() {
@@ -631,7 +631,7 @@ impl ObserverSpec for ScatteringSpec {
                 );
             }
         }
-        zg_holder = z_gauss;
+        let zg_holder = z_gauss;
         sec.datasets
             .push(("S_gauss_z".into(), Data::F64x2(zg_holder.clone(), nk, nl)));
         sec.z.push(("S_gauss".into(), zg_holder));
