@@ -253,9 +253,22 @@ impl<'p> Replica<'p> {
         let s = &plan.scene;
         let mut rep = Self::blank(plan, replica);
         let independent = plan.stepping == Stepping::Independent;
-        if s.run.initial == Initial::Equilibrium || independent {
+        // A presampled start begins flat: a harmonic draw of an anomalous sheet
+        // lies far out in the quartic energy, where leapfrog steps diverge.
+        if (s.run.initial == Initial::Equilibrium || independent) && plan.presampler.is_none() {
             plan.equilibrium
                 .apply(&mut rep.x, plan.modes.n_complex, &mut rep.noise);
+        }
+        if let Some(p) = &plan.presampler {
+            let (accepted, _) =
+                p.advance_counted(&mut rep.x, Gap::Steps(s.run.presample), &mut rep.noise);
+            check_finite(plan, &rep.x, replica, 0, "presampling")?;
+            if accepted == 0 && s.run.presample >= 20 {
+                return Err(crate::error::Error::runtime(format!(
+                    "{}: replica {replica}: the presampling accepted none of its run.presample = {} hmc trajectories: lower run.presample_dt = {:e}",
+                    s.file, s.run.presample, s.run.presample_dt
+                )));
+            }
         }
         if s.run.equilibration > 0 && !independent {
             plan.integrator

@@ -49,6 +49,8 @@ pub struct Plan {
     pub modes: ModeSet,
     pub ops: Vec<BlockOps>,
     pub integrator: Box<dyn Integrator>,
+    /// `run.presample`: the HMC chain run from the start draw before the equilibration.
+    pub presampler: Option<Box<dyn Integrator>>,
     /// Exact draw of the equilibrium distribution (the start state).
     pub equilibrium: AffineMaps,
     /// Adiabatically eliminated components, drawn at each observation.
@@ -102,6 +104,35 @@ impl Iterator for Schedule {
             .fold(0u64, |m, (i, _)| m | (1 << i));
         Some((next, mask))
     }
+}
+
+/// The `run.presample` chain: the scene's sheet sampled by Fourier-accelerated
+/// HMC on h alone (phonons drawn exactly given h after each advance), the
+/// statics sampler, so the Langevin run starts in the nonlinear equilibrium
+/// instead of relaxing its slowest modes from the harmonic draw.
+fn presampler(scene: &Scene, ms: &ModeSet) -> Result<(Box<dyn Integrator>, String)> {
+    let mut s = scene.clone();
+    s.dynamics.integrator = IntegratorKind::Hmc;
+    s.dynamics.dt = scene.run.presample_dt;
+    s.dynamics.hmc_steps = scene.run.presample_steps;
+    s.dynamics.phonons_integrated = true;
+    let model = model::from_scene(&s);
+    let ops = block_ops(model.as_ref(), &Kinetics::from_scene(&s.dynamics), ms)
+        .map_err(|e| Error::input(format!("{}: run.presample: {e}", scene.file)))?;
+    let (Some(f), Some(full)) = (model.nonlinear(ms), model.slaved_given_height(ms)) else {
+        unreachable!("scene validation allows run.presample only for the tethered model")
+    };
+    let kt = model.kt();
+    let hmc = NlScheme::Hmc {
+        steps: s.dynamics.hmc_steps,
+    };
+    let p = NonlinearIntegrator::new(hmc, f, &ops[..1], ms, kt, s.dynamics.dt)
+        .with_slaved(Slaved::new(full, &ops[1..], ms, kt));
+    let note = format!(
+        "start: the flat sheet, then {} hmc trajectories of {} x dt = {:.4e} (Fourier-accelerated, h alone, u drawn given h; exact at any step: tune the step by the acceptance of a statics run with dynamics.integrator = \"hmc\" and run.initial = \"flat\"), then the equilibration (run.initial is not used)",
+        scene.run.presample, s.dynamics.hmc_steps, s.dynamics.dt
+    );
+    Ok((Box::new(p), note))
 }
 
 fn bins_doc(b: Bins, ms: &ModeSet) -> String {
@@ -241,6 +272,13 @@ impl Plan {
                 IntegratorKind::Heun => Box::new(Explicit::new(Scheme::Heun, &ops, &ms, kt, dt)),
                 _ => unreachable!("nonlinear schemes handled above"),
             },
+        };
+        let presampler = if scene.run.presample > 0 {
+            let (p, note) = presampler(&scene, &ms)?;
+            notes.push(note);
+            Some(p)
+        } else {
+            None
         };
         let equilibrium = AffineMaps::exact(&ops, &ms, kt, f64::INFINITY);
         if scene.run.initial == Initial::Flat && stepping == Stepping::Independent {
@@ -646,6 +684,7 @@ impl Plan {
         };
         let growth_limit = 1e6 * bias.max(1.0);
         Ok(Plan {
+            presampler,
             slaved,
             inv_var,
             growth_limit,

@@ -215,6 +215,12 @@ pub struct Run {
     pub replicas: u64,
     pub seed: u64,
     pub initial: Initial,
+    /// Tethered Langevin scenes: HMC trajectories (h alone, Fourier-accelerated,
+    /// phonons drawn given h) between the start draw and the equilibration, with
+    /// their leapfrog step and steps per trajectory. 0: none.
+    pub presample: u64,
+    pub presample_dt: f64,
+    pub presample_steps: u64,
     /// How often to write the checkpoint; `None`: only when stopped by a signal.
     pub checkpoint_every: Option<crate::checkpoint::Every>,
 }
@@ -436,6 +442,9 @@ const SCHEMA: &[&str] = &[
     "run.replicas",
     "run.seed",
     "run.initial",
+    "run.presample",
+    "run.presample_dt",
+    "run.presample_steps",
     "run.checkpoint_every",
     "observe.spectrum.every",
     "observe.spectrum.bins",
@@ -942,6 +951,56 @@ fn show(v: &Value) -> String {
 /// Most steps a run may ask for (about a month at 1e9 steps per second).
 pub const MAX_STEPS: u64 = 1_000_000_000_000_000;
 
+/// `run.presample*`: HMC presampling of a tethered Langevin scene's start state.
+/// An exact Metropolis chain, so its step only sets how fast the start mixes;
+/// leapfrog of the Fourier-accelerated harmonic modes (frequency 1) is unstable
+/// from dt = 2.
+fn presampling(
+    r: &Reader,
+    model: ModelKind,
+    integrator: IntegratorKind,
+) -> Result<(u64, f64, u64)> {
+    let n = r.u64("run.presample", Some(0), 0, MAX_STEPS, "")?;
+    if n == 0 {
+        for k in ["run.presample_dt", "run.presample_steps"] {
+            if r.lookup(k).is_some() {
+                return Err(Error::input(format!(
+                    "{}: {k} is only used with run.presample > 0 (HMC trajectories before the equilibration)",
+                    r.at(k)
+                )));
+            }
+        }
+        return Ok((0, 0.0, 0));
+    }
+    let langevin = matches!(
+        integrator,
+        IntegratorKind::Etd1 | IntegratorKind::Etd2 | IntegratorKind::Heun
+    );
+    if model != ModelKind::Tethered || !langevin {
+        return Err(Error::input(format!(
+            "{}: run.presample = {n} is only used by membrane.model = \"tethered\" with a Langevin integrator (etd1, etd2, heun): linear models start in exact equilibrium, and mala/hmc sample it themselves",
+            r.at("run.presample")
+        )));
+    }
+    let dt = r.f64(
+        "run.presample_dt",
+        None,
+        Range::Positive,
+        "leapfrog step of the presampling HMC trajectories (Fourier-accelerated units; below 2)",
+    )?;
+    if dt >= 2.0 {
+        let v = r.lookup("run.presample_dt").unwrap();
+        return Err(r.bad(
+            "run.presample_dt",
+            v,
+            "a finite number in (0, 2): leapfrog of the Fourier-accelerated harmonic modes (frequency 1) is unstable from dt = 2",
+        ));
+    }
+    let default = ((std::f64::consts::FRAC_PI_2 / dt).round() as u64).clamp(1, 100_000);
+    let steps = r.u64("run.presample_steps", Some(default), 1, 100_000, "")?;
+    Ok((n, dt, steps))
+}
+
 /// Largest grid side accepted before the memory check even starts.
 pub const MAX_N: u64 = 1 << 16;
 
@@ -1212,6 +1271,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         "flat" => Initial::Flat,
         _ => Initial::Equilibrium,
     };
+    let (presample, presample_dt, presample_steps) = presampling(&r, model, integrator)?;
     let checkpoint_every = r.checkpoint_every("run.checkpoint_every")?;
     let run = Run {
         steps,
@@ -1219,6 +1279,9 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         replicas,
         seed,
         initial,
+        presample,
+        presample_dt,
+        presample_steps,
         checkpoint_every,
     };
 
@@ -2202,6 +2265,14 @@ pub fn resolved_toml(s: &Scene) -> String {
         "\n[run]\nsteps = {}\nequilibration = {}\nreplicas = {}\nseed = {}\ninitial = \"{init}\"\n",
         r.steps, r.equilibration, r.replicas, r.seed
     );
+    if r.presample > 0 {
+        out += &format!(
+            "presample = {}\npresample_dt = {}\npresample_steps = {}\n",
+            r.presample,
+            f(r.presample_dt),
+            r.presample_steps
+        );
+    }
     match r.checkpoint_every {
         Some(crate::checkpoint::Every::Steps(n)) => out += &format!("{CHECKPOINT_KEY} = {n}\n"),
         Some(crate::checkpoint::Every::Seconds(x)) => {

@@ -496,6 +496,31 @@ const CASES: &[(&str, &str, &str)] = &[
         "a list of 1 to 64 finite numbers > 0",
     ),
     (
+        "presample_on_helfrich.toml",
+        "run.presample = 10 is only used by membrane.model = \"tethered\" with a Langevin integrator",
+        "presample_on_helfrich.toml:16:",
+    ),
+    (
+        "presample_with_hmc.toml",
+        "run.presample = 10 is only used by membrane.model = \"tethered\" with a Langevin integrator",
+        "mala/hmc sample it themselves",
+    ),
+    (
+        "presample_dt_missing.toml",
+        "missing key run.presample_dt",
+        "below 2",
+    ),
+    (
+        "presample_dt_too_large.toml",
+        "run.presample_dt = 2.5: must be a finite number in (0, 2)",
+        "presample_dt_too_large.toml:21:",
+    ),
+    (
+        "presample_dt_without_presample.toml",
+        "run.presample_dt is only used with run.presample > 0",
+        "presample_dt_without_presample.toml:20:",
+    ),
+    (
         "statics_missing_file.toml",
         "observe.scattering.statics = \"no/such/statics.h5\": no such file",
         "run the statics scene first",

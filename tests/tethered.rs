@@ -328,3 +328,65 @@ fn anomalous_exponent_in_a_test_sized_sheet() {
     assert!(err > 0.0 && err < 0.03, "eta_err = {err}");
     assert!((eta - 0.82).abs() < 0.06, "eta_b = {eta} +- {err}");
 }
+
+/// `run.presample`: a Langevin run started from HMC-presampled states is in the
+/// nonlinear equilibrium from its first step. Sheet: 16^2, grid spacing 1, kT = 2,
+/// kappa = 1, mu = lambda = 10 (q_th = 1.78 > q_min = 0.39: every coupled mode
+/// anomalous), Zimm, etd2 dt = 0.02 (the step validated against HMC at 32^2);
+/// slowest anomalous relaxation 1/Gamma ~ 20. Measured right after the
+/// start (t = 0 .. 10, 64 replicas), the three spectra agree with an independent
+/// HMC statics run by chi-square. Must fail, and does: the same run from the
+/// harmonic draw (no presampling), whose slowest shell is still relaxing from the
+/// harmonic amplitude (z > 4 there; over all 8 shells the chi-square is diluted).
+#[test]
+fn presampled_langevin_start_is_in_the_nonlinear_equilibrium() {
+    let sheet = |dynamics: &str, run: &str| {
+        format!(
+            "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 10.0\nlame_lambda = 10.0\nkT = 2.0\n\n[box]\nn = 16\nlength = 16.0\n\n[dynamics]\n{dynamics}\n\n[run]\n{run}\n\n[observe.spectrum]\nevery = 5\nbins = 8\n"
+        )
+    };
+    let statics = run(
+        &sheet(
+            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.1\nhmc_steps = 15",
+            "steps = 2000\nequilibration = 100\nreplicas = 8\nseed = 61",
+        ),
+        &[],
+    );
+    let langevin = |presample: &str, seed: u64| {
+        run(
+            &sheet(
+                "kinetics = \"zimm\"\nviscosity = 1.0\nintegrator = \"etd2\"\ndt = 0.02",
+                &format!(
+                    "steps = 500\nequilibration = 0\nreplicas = 64\nseed = {seed}\n{presample}"
+                ),
+            ),
+            &[],
+        )
+    };
+    let pre = langevin(
+        "presample = 100\npresample_dt = 0.1\npresample_steps = 15",
+        62,
+    );
+    let cold = langevin("", 63);
+    let ss = section(&statics, "spectrum");
+    for name in ["S", "phonon_L", "phonon_T"] {
+        assert_consistent(
+            &zdiff(section(&pre, "spectrum"), ss, name),
+            &format!("presampled etd2 vs hmc: {name}"),
+        );
+    }
+    // The slowest shell (q_min only) is where a harmonic start is off: its
+    // harmonic amplitude kT/(kappa q^4) is kappa_R/kappa times the anomalous one
+    // and relaxes over 1/Gamma ~ 20, longer than the measured window.
+    let z0 = |secs: &[flicker::observe::Section]| zdiff(section(secs, "spectrum"), ss, "S")[0];
+    let (zp, zc) = (z0(&pre), z0(&cold));
+    eprintln!("slowest shell: presampled z = {zp:.2}, from the harmonic draw z = {zc:.2}");
+    assert!(
+        zp.abs() < 4.0,
+        "presampled: slowest shell off by {zp:.2} errors"
+    );
+    assert!(
+        zc > 4.0,
+        "from the harmonic draw (must fail): slowest shell only {zc:.2} errors high"
+    );
+}
