@@ -44,27 +44,6 @@ fn cpu() -> f64 {
     t.sec as f64 + t.nsec as f64 * 1e-9
 }
 
-/// Best of 5 trials of ~0.2 s each: seconds per call.
-fn time(mut f: impl FnMut()) -> f64 {
-    f();
-    let t = cpu();
-    let mut reps = 0usize;
-    while cpu() - t < 0.02 {
-        f();
-        reps += 1;
-    }
-    let reps = ((0.2 / ((cpu() - t) / reps as f64)) as usize).max(2);
-    let mut best = f64::INFINITY;
-    for _ in 0..5 {
-        let t = cpu();
-        for _ in 0..reps {
-            f();
-        }
-        best = best.min((cpu() - t) / reps as f64);
-    }
-    best
-}
-
 fn scene(n: usize, kt: f64, mu: f64, dynamics: &str) -> String {
     format!(
         "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = {mu:e}\nlame_lambda = {mu:e}\nkT = {kt:e}\n\n[box]\nn = {n}\nlength = {n}.0\n\n[dynamics]\n{dynamics}\n\n[run]\nsteps = 1000\nreplicas = 1\nseed = 3\n\n[observe.spectrum]\nevery = 10\n"
@@ -182,29 +161,89 @@ impl TenFfts {
     }
 }
 
+/// Seconds per call of `run(id)` for each slot of `schedule`, timed
+/// interleaved: `rounds` rounds, each one short trial (~`trial` on-CPU seconds)
+/// of every slot in turn, so that the quantities of one round see the same
+/// load of the host. Returns `[slot][round]`.
+fn interleaved(
+    run: &mut dyn FnMut(usize),
+    schedule: &[usize],
+    rounds: usize,
+    trial: f64,
+) -> Vec<Vec<f64>> {
+    let ids = schedule.iter().max().map_or(0, |m| m + 1);
+    let reps: Vec<usize> = (0..ids)
+        .map(|i| {
+            run(i);
+            let t = cpu();
+            let mut k = 0usize;
+            while cpu() - t < 0.2 * trial || k < 2 {
+                run(i);
+                k += 1;
+            }
+            ((trial / ((cpu() - t) / k as f64)) as usize).max(1)
+        })
+        .collect();
+    let mut out = vec![Vec::with_capacity(rounds); schedule.len()];
+    for _ in 0..rounds {
+        for (&i, o) in schedule.iter().zip(out.iter_mut()) {
+            let t = cpu();
+            for _ in 0..reps[i] {
+                run(i);
+            }
+            o.push((cpu() - t) / reps[i] as f64);
+        }
+    }
+    out
+}
+
+/// Median, minimum and maximum.
+fn spread(mut v: Vec<f64>) -> (f64, f64, f64) {
+    v.sort_by(f64::total_cmp);
+    let k = v.len();
+    let med = if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    };
+    (med, v[0], v[k - 1])
+}
+
+/// "median (min–max)" of the per-round ratios a/b.
+fn ratio(a: &[f64], b: &[f64]) -> String {
+    let (m, lo, hi) = spread(a.iter().zip(b).map(|(a, b)| a / b).collect());
+    format!("{m:.2} ({lo:.2}–{hi:.2})")
+}
+
+/// Rounds of the interleaved timing, and the on-CPU seconds of one trial.
+const ROUNDS: usize = 41;
+const TRIAL: f64 = 0.005;
+
 /// The force's transforms and the step's normals, the two floors of a step.
+/// Every quantity is timed in short trials interleaved with the FFTs (F E F
+/// etd1 F etd2 F pruned normals, `ROUNDS` times), and each ratio is taken per
+/// round against the mean of the two FFT trials around it: the host's load
+/// changes within seconds, a ratio of two neighbouring trials much less.
 fn fft_table() {
-    println!("## Tethered step vs its FFTs (on-CPU seconds, best of 5)\n");
     println!(
-        "\"10 FFTs\": 10 full real 2D n x n transforms; \"pruned\": the same with the column passes over the disc columns only, as the force takes them; \"normals\": the 3(n^2 - 1) normals of one step drawn into a buffer.\n"
+        "## Tethered step vs its FFTs (on-CPU seconds, {ROUNDS} interleaved rounds of ~{:.0} ms trials)\n",
+        TRIAL * 1e3
     );
     println!(
-        "| n | 10 FFTs | 10 pruned | normals | force eval | eval / 10 FFTs | etd1 step | etd1 / 10 FFTs | etd1 / (10 FFTs + normals) | etd2 step | etd2 / 20 FFTs | etd2 / (20 FFTs + normals) |"
+        "\"10 FFTs\": 10 full real 2D n x n transforms; \"pruned\": the same with the column passes over the disc columns only, as the force takes them; \"normals\": the 3(n^2 - 1) normals of one step drawn into a buffer. Absolute columns: medians over the rounds; ratios: median (min–max) over the rounds of the ratio within a round.\n"
+    );
+    println!(
+        "| n | 10 FFTs | 10 pruned | normals | force eval | etd1 step | etd2 step | eval / 10 FFTs | etd1 / 10 FFTs | etd1 / (10 FFTs + normals) | etd2 / 20 FFTs | etd2 / (20 FFTs + normals) |"
     );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
-    for n in [32usize, 64, 128, 256] {
+    let sizes: Vec<usize> = env_list("TETHERED_FFT_N", vec![32, 64, 128, 256]);
+    for n in sizes {
         let ms = ModeSet::new(n, n as f64);
         let force = TetheredForce::new(1.0, 1.0, &ms);
         let mut ffts = TenFfts::new(n, n / 2 + 1);
-        let t_fft = time(|| ffts.ten());
         let mut pruned = TenFfts::new(n, force.disc_columns());
-        let t_pruned = time(|| pruned.ten());
         let mut z = vec![0.0; 3 * (n * n - 1)];
         let mut zn = Noise::for_replica(7, 0);
-        let t_normals = time(|| {
-            zn.fill(&mut z);
-            black_box(&mut z);
-        });
         let mut w = force.workspace();
         let p1 = plan(&scene(
             n,
@@ -220,26 +259,49 @@ fn fft_table() {
         ));
         let (mut x, mut noise) = start(&p2, 1);
         let mut out = Fields::zeros(3, ms.len());
-        let t_eval = time(|| {
-            w.eval(&x, &mut out, false);
-            black_box(&mut out);
-        });
-        let t1 = time(|| p1.integrator.advance(&mut x, Gap::Steps(1), &mut noise));
-        let t2 = time(|| p2.integrator.advance(&mut x, Gap::Steps(1), &mut noise));
+        // 0 FFTs, 1 eval, 2 etd1, 3 etd2, 4 pruned, 5 normals.
+        let mut run = |i: usize| match i {
+            0 => ffts.ten(),
+            1 => {
+                w.eval(&x, &mut out, false);
+                black_box(&mut out);
+            }
+            2 => p1.integrator.advance(&mut x, Gap::Steps(1), &mut noise),
+            3 => p2.integrator.advance(&mut x, Gap::Steps(1), &mut noise),
+            4 => pruned.ten(),
+            _ => {
+                zn.fill(&mut z);
+                black_box(&mut z);
+            }
+        };
+        let t = interleaved(&mut run, &[0, 1, 0, 2, 0, 3, 0, 4, 5], ROUNDS, TRIAL);
         assert!(x.all_finite());
+        let around = |a: usize| -> Vec<f64> {
+            t[a].iter()
+                .zip(&t[a + 2])
+                .map(|(p, q)| 0.5 * (p + q))
+                .collect()
+        };
+        let (f_eval, f_1, f_2) = (around(0), around(2), around(4));
+        let plus = |f: &[f64], k: f64| -> Vec<f64> {
+            f.iter().zip(&t[8]).map(|(f, z)| k * f + z).collect()
+        };
+        let twice: Vec<f64> = f_2.iter().map(|f| 2.0 * f).collect();
+        let med = |v: &[f64]| spread(v.to_vec()).0;
+        let all_f: Vec<f64> = [0, 2, 4, 6].iter().flat_map(|&a| t[a].clone()).collect();
         println!(
-            "| {n} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.2} | {:.3e} | {:.2} | {:.2} | {:.3e} | {:.2} | {:.2} |",
-            t_fft,
-            t_pruned,
-            t_normals,
-            t_eval,
-            t_eval / t_fft,
-            t1,
-            t1 / t_fft,
-            t1 / (t_fft + t_normals),
-            t2,
-            t2 / (2.0 * t_fft),
-            t2 / (2.0 * t_fft + t_normals)
+            "| {n} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {} | {} | {} | {} | {} |",
+            med(&all_f),
+            med(&t[7]),
+            med(&t[8]),
+            med(&t[1]),
+            med(&t[3]),
+            med(&t[5]),
+            ratio(&t[1], &f_eval),
+            ratio(&t[3], &f_1),
+            ratio(&t[3], &plus(&f_1, 1.0)),
+            ratio(&t[5], &twice),
+            ratio(&t[5], &plus(&f_2, 2.0)),
         );
     }
     println!();

@@ -266,20 +266,43 @@ impl Model for Tethered {
     }
 }
 
-/// A packed mode of the nonlinear disc.
+/// A packed mode of the nonlinear disc, as its column block sees it.
 #[derive(Clone, Copy, Debug)]
 struct DiscMode {
-    m: usize,
-    /// Row i = ky mod n of the half plane (its column is kx).
-    row: usize,
-    /// Row of -q on column kx = 0 (its conjugate is stored there too).
-    conj: Option<usize>,
+    /// Packed mode index.
+    m: u32,
+    /// Index among the disc modes in packed order (its energy term).
+    k: u32,
+    /// Offset in the block's column buffer: (kx - j0) n + row, row = ky mod n.
+    at: u32,
+    /// Offset of -q on column kx = 0 (its conjugate is stored there too), or [`NO_CONJ`].
+    conj: u32,
     qx: f64,
     qy: f64,
     /// Unit vector qhat.
     cx: f64,
     cy: f64,
 }
+
+const NO_CONJ: u32 = u32::MAX;
+
+/// Columns kx = j0..j0 + width of the half plane, transformed together: their
+/// gathers and scatters read and write whole cache lines of the row-major
+/// spectra (4 complex numbers are 64 bytes), and their disc modes are visited
+/// in packed order, so the packed fields are read line by line too.
+#[derive(Debug)]
+struct ColBlock {
+    j0: usize,
+    width: usize,
+    /// The disc modes of these columns, in packed order.
+    modes: Vec<DiscMode>,
+    /// Offsets of the block's buffer that no disc mode writes (zero on the way
+    /// into an inverse column transform).
+    holes: Vec<std::ops::Range<usize>>,
+}
+
+/// Columns per block: one 64-byte cache line of complex numbers.
+const BLOCK: usize = 4;
 
 /// The tethered model's nonlinear force on an n x n grid.
 #[derive(Clone)]
@@ -291,54 +314,81 @@ pub struct TetheredForce {
     young: Option<f64>,
     area: f64,
     cell: f64,
-    /// In packed order (the order of the energy sum).
-    disc: Vec<DiscMode>,
-    /// Indices into `disc` of column kx = j, for the `cols` columns that meet the disc.
-    by_col: Vec<Vec<u32>>,
-    /// Runs of packed modes outside the disc (their force is zero).
-    outside: Vec<std::ops::Range<usize>>,
+    /// Disc modes in all.
+    disc: usize,
+    /// Columns kx = 0..cols of the half plane that meet the disc.
+    cols: usize,
+    blocks: Arc<[ColBlock]>,
+    /// Runs of packed modes outside the disc (their force is zero), and inside it.
+    outside: Arc<[std::ops::Range<usize>]>,
+    inside: Arc<[std::ops::Range<usize>]>,
     row_fwd: Arc<dyn RealToComplex<f64>>,
     row_inv: Arc<dyn ComplexToReal<f64>>,
     col_fwd: Arc<dyn Fft<f64>>,
     col_inv: Arc<dyn Fft<f64>>,
 }
 
+/// Maximal runs of the indices in 0..len where `keep` holds.
+fn runs(len: usize, keep: impl Fn(usize) -> bool) -> Vec<std::ops::Range<usize>> {
+    let mut out: Vec<std::ops::Range<usize>> = Vec::new();
+    for m in (0..len).filter(|&m| keep(m)) {
+        match out.last_mut() {
+            Some(r) if r.end == m => r.end = m + 1,
+            _ => out.push(m..m + 1),
+        }
+    }
+    out
+}
+
 impl TetheredForce {
     pub fn new(mu: f64, lambda: f64, ms: &ModeSet) -> Self {
         let n = ms.n;
-        let disc: Vec<DiscMode> = (0..ms.len())
-            .filter(|&m| Tethered::in_disc(n, ms.k[m]))
-            .map(|m| {
-                let (i, j) = ms.rfft_index[m];
-                let conj = (j == 0 && i != 0).then(|| (n - i) % n);
-                let q = ms.q[m];
-                DiscMode {
-                    m,
-                    row: i,
-                    conj,
-                    qx: ms.qx[m],
-                    qy: ms.qy[m],
-                    cx: ms.qx[m] / q,
-                    cy: ms.qy[m] / q,
+        let in_disc = |m: usize| Tethered::in_disc(n, ms.k[m]);
+        let disc: Vec<usize> = (0..ms.len()).filter(|&m| in_disc(m)).collect();
+        let cols = disc
+            .iter()
+            .map(|&m| ms.rfft_index[m].1 + 1)
+            .max()
+            .unwrap_or(1);
+        let width = BLOCK;
+        let blocks: Vec<ColBlock> = (0..cols)
+            .step_by(width)
+            .map(|j0| {
+                let width = width.min(cols - j0);
+                let mut written = vec![false; width * n];
+                let modes: Vec<DiscMode> = disc
+                    .iter()
+                    .enumerate()
+                    .filter(|&(_, &m)| (j0..j0 + width).contains(&ms.rfft_index[m].1))
+                    .map(|(k, &m)| {
+                        let (i, j) = ms.rfft_index[m];
+                        let at = (j - j0) * n + i;
+                        let conj = (j == 0 && i != 0).then(|| (j - j0) * n + (n - i) % n);
+                        written[at] = true;
+                        if let Some(c) = conj {
+                            written[c] = true;
+                        }
+                        let q = ms.q[m];
+                        DiscMode {
+                            m: m as u32,
+                            k: k as u32,
+                            at: at as u32,
+                            conj: conj.map_or(NO_CONJ, |c| c as u32),
+                            qx: ms.qx[m],
+                            qy: ms.qy[m],
+                            cx: ms.qx[m] / q,
+                            cy: ms.qy[m] / q,
+                        }
+                    })
+                    .collect();
+                ColBlock {
+                    j0,
+                    width,
+                    modes,
+                    holes: runs(width * n, |o| !written[o]),
                 }
             })
             .collect();
-        let cols = disc
-            .iter()
-            .map(|d| ms.rfft_index[d.m].1 + 1)
-            .max()
-            .unwrap_or(1);
-        let mut by_col = vec![Vec::new(); cols];
-        for (k, d) in disc.iter().enumerate() {
-            by_col[ms.rfft_index[d.m].1].push(k as u32);
-        }
-        let mut outside: Vec<std::ops::Range<usize>> = Vec::new();
-        for m in (0..ms.len()).filter(|&m| !Tethered::in_disc(n, ms.k[m])) {
-            match outside.last_mut() {
-                Some(r) if r.end == m => r.end = m + 1,
-                _ => outside.push(m..m + 1),
-            }
-        }
         let mut rp = RealFftPlanner::<f64>::new();
         let mut cp = FftPlanner::new();
         TetheredForce {
@@ -348,9 +398,11 @@ impl TetheredForce {
             young: None,
             area: ms.area,
             cell: ms.area / (n * n) as f64,
-            disc,
-            by_col,
-            outside,
+            disc: disc.len(),
+            cols,
+            blocks: blocks.into(),
+            outside: runs(ms.len(), |m| !in_disc(m)).into(),
+            inside: runs(ms.len(), in_disc).into(),
             row_fwd: rp.plan_fft_forward(n),
             row_inv: rp.plan_fft_inverse(n),
             col_fwd: cp.plan_fft_forward(n),
@@ -369,21 +421,21 @@ impl TetheredForce {
 
     /// Packed modes that carry the nonlinear coupling.
     pub fn disc_modes(&self) -> usize {
-        self.disc.len()
+        self.disc
     }
 
     /// Columns kx = 0..cols of the half plane that meet the disc: the only ones
     /// whose column transforms the force computes (the others are zero on the
     /// way in and not needed on the way out).
     pub fn disc_columns(&self) -> usize {
-        self.by_col.len()
+        self.cols
     }
 }
 
 impl NonlinearForce for TetheredForce {
     fn workspace(&self) -> Box<dyn ForceWork> {
         let n = self.n;
-        let cols = self.by_col.len();
+        let cols = self.cols;
         let z = Complex64::new(0.0, 0.0);
         let scratch = self
             .col_fwd
@@ -405,11 +457,15 @@ impl NonlinearForce for TetheredForce {
             },
             mid: std::array::from_fn(|_| vec![z; n * cols]),
             grad: std::array::from_fn(|_| vec![0.0; n * n]),
-            col: std::array::from_fn(|_| vec![z; n]),
+            col: std::array::from_fn(|_| vec![z; BLOCK * n]),
             rows: std::array::from_fn(|_| vec![0.0; n]),
             scratch: vec![z; scratch],
-            terms: vec![0.0; self.disc.len()],
+            terms: vec![0.0; self.disc],
         })
+    }
+    /// Every component's force is exactly zero outside the disc.
+    fn support(&self) -> Option<Vec<std::ops::Range<usize>>> {
+        Some(self.inside.to_vec())
     }
     fn describe(&self) -> Vec<String> {
         vec![format!(
@@ -419,20 +475,21 @@ impl NonlinearForce for TetheredForce {
             } else {
                 ""
             },
-            self.disc.len(),
-            self.by_col.len(),
+            self.disc,
+            self.cols,
             n = self.n
         )]
     }
 }
 
 /// Per-replica buffers of the force. The 2D transforms are split into column
-/// passes (complex, over ky, only the `cols` columns kx that meet the disc) and
-/// row passes (real, over x), and every per-mode or per-point step is done
-/// inside a pass while its column or row is in L1: the disc modes are
-/// gathered into and read out of single columns, the real-space products are
-/// taken row by row. Each number is the one a plain transform of the
-/// zero-padded half-plane spectrum would give (same plans, same inputs).
+/// passes (complex, over ky, only the `cols` columns kx that meet the disc, in
+/// blocks of [`BLOCK`] columns) and row passes (real, over x), and every
+/// per-mode or per-point step is done inside a pass while its columns or row
+/// are in cache: the disc modes are gathered into and read out of the block's
+/// column buffers, the real-space products are taken row by row. Each number
+/// is the one a plain transform of the zero-padded half-plane spectrum would
+/// give (same plans, same inputs).
 struct TetheredWork {
     f: TetheredForce,
     t: RowFfts,
@@ -441,8 +498,9 @@ struct TetheredWork {
     mid: [Vec<Complex64>; 5],
     /// Real-space height gradient h_x, h_y, row-major [y][x] (overwritten by V).
     grad: [Vec<f64>; 2],
-    /// Column buffers: 0..3 the transformed A columns, 3..6 the stress columns.
-    col: [Vec<Complex64>; 6],
+    /// Column-block buffers (BLOCK columns of n, column-major): the height
+    /// gradient, the A columns and in place the stress, V.
+    col: [Vec<Complex64>; 3],
     /// Real-space rows: A, then the stress.
     rows: [Vec<f64>; 3],
     scratch: Vec<Complex64>,
@@ -495,24 +553,36 @@ fn i_times(q: f64, z: Complex64) -> Complex64 {
     Complex64::new(-q * z.im, q * z.re)
 }
 
+#[inline]
 fn put(col: &mut [Complex64], d: &DiscMode, z: Complex64) {
-    col[d.row] = z;
-    if let Some(c) = d.conj {
-        col[c] = z.conj();
+    col[d.at as usize] = z;
+    if d.conj != NO_CONJ {
+        col[d.conj as usize] = z.conj();
     }
 }
 
-/// col <- column j of the row-major `mid` (row stride `cols`).
-fn gather(col: &mut [Complex64], mid: &[Complex64], j: usize, cols: usize) {
-    for (c, v) in col.iter_mut().zip(mid[j..].iter().step_by(cols)) {
-        *c = *v;
+fn zero_holes(col: &mut [Complex64], b: &ColBlock) {
+    for r in &b.holes {
+        col[r.clone()].fill(Complex64::new(0.0, 0.0));
     }
 }
 
-/// Column j of the row-major `mid` <- col.
-fn scatter(mid: &mut [Complex64], col: &[Complex64], j: usize, cols: usize) {
-    for (v, c) in mid[j..].iter_mut().step_by(cols).zip(col) {
-        *v = *c;
+/// buf <- columns j0..j0 + width of the row-major `mid` (row stride `cols`),
+/// column-major: one cache line of `mid` per row.
+fn gather(buf: &mut [Complex64], mid: &[Complex64], b: &ColBlock, n: usize, cols: usize) {
+    for (i, row) in mid.chunks_exact(cols).enumerate() {
+        for (c, v) in row[b.j0..b.j0 + b.width].iter().enumerate() {
+            buf[c * n + i] = *v;
+        }
+    }
+}
+
+/// Columns j0..j0 + width of the row-major `mid` <- buf (column-major).
+fn scatter(mid: &mut [Complex64], buf: &[Complex64], b: &ColBlock, n: usize, cols: usize) {
+    for (i, row) in mid.chunks_exact_mut(cols).enumerate() {
+        for (c, v) in row[b.j0..b.j0 + b.width].iter_mut().enumerate() {
+            *v = buf[c * n + i];
+        }
     }
 }
 
@@ -522,7 +592,7 @@ impl TetheredWork {
         let zero = Complex64::new(0.0, 0.0);
         for (c, o) in out.c.iter_mut().enumerate() {
             if c == 0 || (self.f.young.is_none() && c < 3) {
-                for r in &self.f.outside {
+                for r in self.f.outside.iter() {
                     o[r.clone()].fill(zero);
                 }
             } else {
@@ -534,25 +604,34 @@ impl TetheredWork {
 
 impl ForceWork for TetheredWork {
     fn eval(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
-        let (mu, lam) = (self.f.mu, self.f.lambda);
-        let (n, cols) = (self.f.n, self.f.by_col.len());
-        let zero = Complex64::new(0.0, 0.0);
         self.clear(out);
+        let TetheredWork {
+            f,
+            t,
+            mid,
+            grad,
+            col,
+            rows,
+            scratch,
+            terms,
+        } = self;
+        let (mu, lam) = (f.mu, f.lambda);
+        let (n, cols) = (f.n, f.cols);
         // 1. Height gradient of the disc modes -> real space (2 inverse FFTs):
-        //    column pass, disc modes gathered straight into the column.
-        for j in 0..cols {
-            let [gx, gy, ..] = &mut self.col;
-            gx.fill(zero);
-            gy.fill(zero);
-            for &k in &self.f.by_col[j] {
-                let d = &self.f.disc[k as usize];
-                let h = x.c[0][d.m];
+        //    column pass, disc modes put straight into the block's columns.
+        for b in f.blocks.iter() {
+            let len = b.width * n;
+            let [gx, gy, _] = col;
+            let (gx, gy) = (&mut gx[..len], &mut gy[..len]);
+            for d in &b.modes {
+                let h = x.c[0][d.m as usize];
                 put(gx, d, i_times(d.qx, h));
                 put(gy, d, i_times(d.qy, h));
             }
-            for (g, col) in [&mut *gx, &mut *gy].into_iter().enumerate() {
-                self.f.col_inv.process_with_scratch(col, &mut self.scratch);
-                scatter(&mut self.mid[g], col, j, cols);
+            for (g, c) in [gx, gy].into_iter().enumerate() {
+                zero_holes(c, b);
+                f.col_inv.process_with_scratch(c, scratch);
+                scatter(&mut mid[g], c, b, n, cols);
             }
         }
         // Row pass, then A_ij = d_i h d_j h / 2 row by row -> row pass of 3 forward FFTs.
@@ -560,13 +639,12 @@ impl ForceWork for TetheredWork {
             let rr = i * n..(i + 1) * n;
             let mr = i * cols..(i + 1) * cols;
             for g in 0..2 {
-                self.t
-                    .inverse(&self.mid[g][mr.clone()], &mut self.grad[g][rr.clone()]);
+                t.inverse(&mid[g][mr.clone()], &mut grad[g][rr.clone()]);
             }
-            let [axx, ayy, axy] = &mut self.rows;
-            for ((((gx, gy), a), b), c) in self.grad[0][rr.clone()]
+            let [axx, ayy, axy] = &mut *rows;
+            for ((((gx, gy), a), b), c) in grad[0][rr.clone()]
                 .iter()
-                .zip(&self.grad[1][rr.clone()])
+                .zip(&grad[1][rr.clone()])
                 .zip(axx.iter_mut())
                 .zip(ayy.iter_mut())
                 .zip(axy.iter_mut())
@@ -576,73 +654,79 @@ impl ForceWork for TetheredWork {
                 *c = 0.5 * gx * gy;
             }
             for a in 0..3 {
-                self.t
-                    .forward(&mut self.rows[a], &mut self.mid[2 + a][mr.clone()]);
+                t.forward(&mut rows[a], &mut mid[2 + a][mr.clone()]);
             }
         }
         // 2. Column pass: the disc modes of A are S_ij; per disc mode the linear
-        //    strain e_ij, stress, phonon force and energy; the stress columns go
-        //    straight back through the inverse column transform (3 of them).
+        //    strain e_ij, stress, phonon force and energy; the stress replaces
+        //    S in the block's columns, which go straight back through the
+        //    inverse column transform (3 of them). Each mode reads only its
+        //    own offset before writing it (its conjugate offset, on kx = 0,
+        //    is ky > n/2, never a mode's own), so in place is safe.
         let re = |a: Complex64, b: Complex64| a.re * b.re + a.im * b.im;
-        for j in 0..cols {
-            let [sa, sb, sc, ta, tb, tc] = &mut self.col;
-            for (a, col) in [&mut *sa, &mut *sb, &mut *sc].into_iter().enumerate() {
-                gather(col, &self.mid[2 + a], j, cols);
-                self.f.col_fwd.process_with_scratch(col, &mut self.scratch);
+        for b in f.blocks.iter() {
+            let len = b.width * n;
+            let [sa, sb, sc] = col;
+            let (sa, sb, sc) = (&mut sa[..len], &mut sb[..len], &mut sc[..len]);
+            for (a, c) in [&mut *sa, &mut *sb, &mut *sc].into_iter().enumerate() {
+                gather(c, &mid[2 + a], b, n, cols);
+                f.col_fwd.process_with_scratch(c, scratch);
             }
-            ta.fill(zero);
-            tb.fill(zero);
-            tc.fill(zero);
-            for &k in &self.f.by_col[j] {
-                let d = &self.f.disc[k as usize];
-                let (sxx, syy, sxy) = (sa[d.row], sb[d.row], sc[d.row]);
-                let (cx, cy) = (d.cx, d.cy);
-                if let Some(y) = self.f.young {
+            if let Some(y) = f.young {
+                for d in &b.modes {
+                    let o = d.at as usize;
+                    let (sxx, syy, sxy) = (sa[o], sb[o], sc[o]);
+                    let (cx, cy) = (d.cx, d.cy);
                     // Effective model: stress Y Phi P^T_ij, Phi = P^T_ij S_ij (P^T = 1 - khat khat).
                     let phi = sxx * (cy * cy) + syy * (cx * cx) - sxy * (2.0 * cx * cy);
                     let t = phi * y;
-                    put(ta, d, t * (cy * cy));
-                    put(tb, d, t * (cx * cx));
-                    put(tc, d, -t * (cx * cy));
+                    put(sa, d, t * (cy * cy));
+                    put(sb, d, t * (cx * cx));
+                    put(sc, d, -t * (cx * cy));
                     if energy {
                         // (Y/2)|Phi|^2 for q and -q.
-                        self.terms[k as usize] = y * phi.norm_sqr();
+                        terms[d.k as usize] = y * phi.norm_sqr();
                     }
-                    continue;
                 }
-                let (ul, ut) = (x.c[1][d.m], x.c[2][d.m]);
-                let ux = ul * d.cx - ut * d.cy;
-                let uy = ul * d.cy + ut * d.cx;
-                let exx = i_times(d.qx, ux);
-                let eyy = i_times(d.qy, uy);
-                let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
-                let strs = sxx + syy;
-                // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
-                let txx = 2.0 * mu * sxx + lam * strs;
-                let tyy = 2.0 * mu * syy + lam * strs;
-                let txy = 2.0 * mu * sxy;
-                let fx = -i_times(d.qx, txx) - i_times(d.qy, txy);
-                let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
-                out.c[1][d.m] = fx * d.cx + fy * d.cy;
-                out.c[2][d.m] = -fx * d.cy + fy * d.cx;
-                // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
-                let tr = exx + eyy + strs;
-                put(ta, d, 2.0 * mu * (exx + sxx) + lam * tr);
-                put(tb, d, 2.0 * mu * (eyy + syy) + lam * tr);
-                put(tc, d, 2.0 * mu * (exy + sxy));
-                if energy {
-                    // (1/A) sum over the full plane; each packed disc mode is q and -q.
-                    let tre = exx + eyy;
-                    self.terms[k as usize] = 2.0
-                        * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
-                            + lam * re(tre, strs)
-                            + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
-                            + 0.5 * lam * strs.norm_sqr());
+            } else {
+                for d in &b.modes {
+                    let (o, m) = (d.at as usize, d.m as usize);
+                    let (sxx, syy, sxy) = (sa[o], sb[o], sc[o]);
+                    let (ul, ut) = (x.c[1][m], x.c[2][m]);
+                    let ux = ul * d.cx - ut * d.cy;
+                    let uy = ul * d.cy + ut * d.cx;
+                    let exx = i_times(d.qx, ux);
+                    let eyy = i_times(d.qy, uy);
+                    let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
+                    let strs = sxx + syy;
+                    // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
+                    let txx = 2.0 * mu * sxx + lam * strs;
+                    let tyy = 2.0 * mu * syy + lam * strs;
+                    let txy = 2.0 * mu * sxy;
+                    let fx = -i_times(d.qx, txx) - i_times(d.qy, txy);
+                    let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
+                    out.c[1][m] = fx * d.cx + fy * d.cy;
+                    out.c[2][m] = -fx * d.cy + fy * d.cx;
+                    // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
+                    let tr = exx + eyy + strs;
+                    put(sa, d, 2.0 * mu * (exx + sxx) + lam * tr);
+                    put(sb, d, 2.0 * mu * (eyy + syy) + lam * tr);
+                    put(sc, d, 2.0 * mu * (exy + sxy));
+                    if energy {
+                        // (1/A) sum over the full plane; each packed disc mode is q and -q.
+                        let tre = exx + eyy;
+                        terms[d.k as usize] = 2.0
+                            * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
+                                + lam * re(tre, strs)
+                                + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
+                                + 0.5 * lam * strs.norm_sqr());
+                    }
                 }
             }
-            for (a, col) in [&mut *ta, &mut *tb, &mut *tc].into_iter().enumerate() {
-                self.f.col_inv.process_with_scratch(col, &mut self.scratch);
-                scatter(&mut self.mid[2 + a], col, j, cols);
+            for (a, c) in [sa, sb, sc].into_iter().enumerate() {
+                zero_holes(c, b);
+                f.col_inv.process_with_scratch(c, scratch);
+                scatter(&mut mid[2 + a], c, b, n, cols);
             }
         }
         // 3. Row pass: the stress in real space, V_j = sigma_ij d_i h row by row,
@@ -651,11 +735,10 @@ impl ForceWork for TetheredWork {
             let rr = i * n..(i + 1) * n;
             let mr = i * cols..(i + 1) * cols;
             for a in 0..3 {
-                self.t
-                    .inverse(&self.mid[2 + a][mr.clone()], &mut self.rows[a]);
+                t.inverse(&mid[2 + a][mr.clone()], &mut rows[a]);
             }
-            let [sxx, syy, sxy] = &self.rows;
-            let [hx, hy] = &mut self.grad;
+            let [sxx, syy, sxy] = &*rows;
+            let [hx, hy] = &mut *grad;
             for ((((gx, gy), a), b), c) in hx[rr.clone()]
                 .iter_mut()
                 .zip(hy[rr.clone()].iter_mut())
@@ -669,30 +752,31 @@ impl ForceWork for TetheredWork {
                 *gy = vy;
             }
             for g in 0..2 {
-                self.t
-                    .forward(&mut self.grad[g][rr.clone()], &mut self.mid[g][mr.clone()]);
+                t.forward(&mut grad[g][rr.clone()], &mut mid[g][mr.clone()]);
             }
         }
         // 4. Column pass of V; F_h = -i q_j V_j on the disc.
-        for j in 0..cols {
-            let [vx, vy, ..] = &mut self.col;
-            for (g, col) in [&mut *vx, &mut *vy].into_iter().enumerate() {
-                gather(col, &self.mid[g], j, cols);
-                self.f.col_fwd.process_with_scratch(col, &mut self.scratch);
+        for b in f.blocks.iter() {
+            let len = b.width * n;
+            let [vx, vy, _] = col;
+            let (vx, vy) = (&mut vx[..len], &mut vy[..len]);
+            for (g, c) in [&mut *vx, &mut *vy].into_iter().enumerate() {
+                gather(c, &mid[g], b, n, cols);
+                f.col_fwd.process_with_scratch(c, scratch);
             }
-            for &k in &self.f.by_col[j] {
-                let d = &self.f.disc[k as usize];
-                out.c[0][d.m] = -i_times(d.qx, vx[d.row]) - i_times(d.qy, vy[d.row]);
+            for d in &b.modes {
+                let o = d.at as usize;
+                out.c[0][d.m as usize] = -i_times(d.qx, vx[o]) - i_times(d.qy, vy[o]);
             }
         }
         if !energy {
             return 0.0;
         }
         let mut en = 0.0;
-        for t in &self.terms {
+        for t in terms.iter() {
             en += t;
         }
-        en / self.f.area
+        en / f.area
     }
 }
 #[cfg(test)]
