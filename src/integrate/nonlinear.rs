@@ -38,8 +38,8 @@ pub trait NonlinearForce: Send + Sync {
     /// Lines for `flicker check`.
     fn describe(&self) -> Vec<String>;
     /// Ascending runs of packed modes outside which N(x) is exactly +0 for
-    /// every component and every x, if the force has such a support (the
-    /// integrators then skip N there: x - 0 c = x, the same bits).
+    /// every component and every x, if the force has such a support (etd2's
+    /// correction then skips the modes outside: x - 0 c = x, the same bits).
     fn support(&self) -> Option<Vec<std::ops::Range<usize>>> {
         None
     }
@@ -228,7 +228,9 @@ impl NonlinearIntegrator {
                 c
             })
             .collect();
-        let support = force.support().unwrap_or_else(|| vec![0..ms.len()]);
+        let support = force
+            .support()
+            .unwrap_or_else(|| std::iter::once(0..ms.len()).collect());
         NonlinearIntegrator {
             scheme,
             force,
@@ -371,52 +373,30 @@ impl NonlinearIntegrator {
     /// in L1 (the linear engine's streaming, [`super::apply_affine`]): the same
     /// numbers, in the same stream order, as `noise.fill(z)` then
     /// [`Self::etd1_map`], without the 3n^2 buffer or the per-mode branches.
-    /// Outside the force's support N is not read (there x' = D x + B z exactly).
     fn etd1_draw(&self, x: &mut Fields, n: &Fields, noise: &mut Noise) {
         let nc = self.n_complex;
-        let sup = &self.support;
         for c in &self.coeffs {
             let (fc, fr) = x.c[c.comp].split_at_mut(nc);
             let (nfc, nfr) = n.c[c.comp].split_at(nc);
             let mut k = 0;
-            let mut cur = 0;
             noise.stream(
                 2 * nc,
                 2 * super::CHUNK,
                 #[inline(always)]
                 |zn| {
-                    let end = k + zn.len() / 2;
-                    while k < end {
-                        while cur < sup.len() && sup[cur].end <= k {
-                            cur += 1;
-                        }
-                        let inside = cur < sup.len() && sup[cur].start <= k;
-                        let e = match sup.get(cur) {
-                            Some(r) if inside => r.end.min(end),
-                            Some(r) => r.start.min(end),
-                            None => end,
-                        };
-                        let r = k..e;
-                        let zs = zn[2 * (k + zn.len() / 2 - end)..].chunks_exact(2);
-                        let coef = fc[r.clone()]
-                            .iter_mut()
-                            .zip(&c.d[r.clone()])
-                            .zip(&c.c1[r.clone()])
-                            .zip(&c.b[r.clone()]);
-                        if inside {
-                            for ((((z, &d), &c1), &b), (nv, zn)) in coef.zip(nfc[r].iter().zip(zs))
-                            {
-                                z.re = z.re * d - nv.re * c1 + b * zn[0];
-                                z.im = z.im * d - nv.im * c1 + b * zn[1];
-                            }
-                        } else {
-                            for ((((z, &d), _), &b), zn) in coef.zip(zs) {
-                                z.re = z.re * d + b * zn[0];
-                                z.im = z.im * d + b * zn[1];
-                            }
-                        }
-                        k = e;
+                    let len = zn.len() / 2;
+                    let r = k..k + len;
+                    for ((((z, &d), &c1), &b), (nv, zn)) in fc[r.clone()]
+                        .iter_mut()
+                        .zip(&c.d[r.clone()])
+                        .zip(&c.c1[r.clone()])
+                        .zip(&c.b[r.clone()])
+                        .zip(nfc[r].iter().zip(zn.chunks_exact(2)))
+                    {
+                        z.re = z.re * d - nv.re * c1 + b * zn[0];
+                        z.im = z.im * d - nv.im * c1 + b * zn[1];
                     }
+                    k += len;
                 },
             );
             for (i, (z, nv)) in fr.iter_mut().zip(nfr).enumerate() {

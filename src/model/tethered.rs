@@ -435,7 +435,6 @@ impl TetheredForce {
 impl NonlinearForce for TetheredForce {
     fn workspace(&self) -> Box<dyn ForceWork> {
         let n = self.n;
-        let cols = self.cols;
         let z = Complex64::new(0.0, 0.0);
         let scratch = self
             .col_fwd
@@ -455,7 +454,7 @@ impl NonlinearForce for TetheredForce {
                 row_c: vec![z; n / 2 + 1],
                 rscratch: vec![z; rscratch],
             },
-            mid: std::array::from_fn(|_| vec![z; n * cols]),
+            mid: std::array::from_fn(|_| vec![z; self.blocks.len() * BLOCK * n]),
             grad: std::array::from_fn(|_| vec![0.0; n * n]),
             col: std::array::from_fn(|_| vec![z; BLOCK * n]),
             rows: std::array::from_fn(|_| vec![0.0; n]),
@@ -493,8 +492,11 @@ impl NonlinearForce for TetheredForce {
 struct TetheredWork {
     f: TetheredForce,
     t: RowFfts,
-    /// Row-major half-plane spectra, columns kx < cols only (row stride cols):
-    /// 0, 1 the height gradient, later V; 2..5 A_xx, A_yy, A_xy, later the stress.
+    /// Half-plane spectra, columns kx < cols only, in tiles of [`BLOCK`]
+    /// columns: (kx, ky = row i) at (kx / BLOCK) BLOCK n + i BLOCK + kx % BLOCK,
+    /// so a row pass writes and reads whole cache lines, and a column block is
+    /// one contiguous tile: 0, 1 the height gradient, later V; 2..5 A_xx, A_yy,
+    /// A_xy, later the stress.
     mid: [Vec<Complex64>; 5],
     /// Real-space height gradient h_x, h_y, row-major [y][x] (overwritten by V).
     grad: [Vec<f64>; 2],
@@ -520,12 +522,18 @@ struct RowFfts {
 }
 
 impl RowFfts {
-    /// out <- (1/A) sum_kx mid_row e^{ikx x} for one row (the real inverse
-    /// transform of a Hermitian half row, zero beyond the disc columns).
-    fn inverse(&mut self, mid_row: &[Complex64], out: &mut [f64]) {
-        let cols = mid_row.len();
+    /// out <- (1/A) sum_kx mid(kx, i) e^{ikx x} for row i of the tiled `mid`
+    /// (the real inverse transform of a Hermitian half row, zero beyond the
+    /// `cols` disc columns).
+    fn inverse(&mut self, mid: &[Complex64], i: usize, cols: usize, out: &mut [f64]) {
         let h = self.row_c.len() - 1;
-        self.row_c[..cols].copy_from_slice(mid_row);
+        let n = out.len();
+        for (tile, row) in mid
+            .chunks_exact(BLOCK * n)
+            .zip(self.row_c[..cols].chunks_mut(BLOCK))
+        {
+            row.copy_from_slice(&tile[i * BLOCK..i * BLOCK + row.len()]);
+        }
         self.row_c[cols..].fill(Complex64::new(0.0, 0.0));
         self.row_c[0].im = 0.0;
         self.row_c[h].im = 0.0;
@@ -536,14 +544,21 @@ impl RowFfts {
         out.iter_mut().for_each(|v| *v *= norm);
     }
 
-    /// mid_row <- a^2 sum_x inp e^{-ikx x} for kx < cols (`inp` is destroyed).
-    fn forward(&mut self, inp: &mut [f64], mid_row: &mut [Complex64]) {
+    /// mid(kx, i) <- a^2 sum_x inp e^{-ikx x} for kx < cols, row i of the
+    /// tiled `mid` (`inp` is destroyed).
+    fn forward(&mut self, inp: &mut [f64], mid: &mut [Complex64], i: usize, cols: usize) {
+        let n = inp.len();
         self.fwd
             .process_with_scratch(inp, &mut self.row_c, &mut self.rscratch)
             .expect("buffer lengths fixed at construction");
         let cell = self.cell;
-        for (o, v) in mid_row.iter_mut().zip(&self.row_c) {
-            *o = *v * cell;
+        for (tile, row) in mid
+            .chunks_exact_mut(BLOCK * n)
+            .zip(self.row_c[..cols].chunks(BLOCK))
+        {
+            for (o, v) in tile[i * BLOCK..].iter_mut().zip(row) {
+                *o = *v * cell;
+            }
         }
     }
 }
@@ -567,21 +582,40 @@ fn zero_holes(col: &mut [Complex64], b: &ColBlock) {
     }
 }
 
-/// buf <- columns j0..j0 + width of the row-major `mid` (row stride `cols`),
-/// column-major: one cache line of `mid` per row.
-fn gather(buf: &mut [Complex64], mid: &[Complex64], b: &ColBlock, n: usize, cols: usize) {
-    for (i, row) in mid.chunks_exact(cols).enumerate() {
-        for (c, v) in row[b.j0..b.j0 + b.width].iter().enumerate() {
-            buf[c * n + i] = *v;
+/// buf <- the block's tile of `mid`, column-major (one contiguous read).
+fn gather(buf: &mut [Complex64], mid: &[Complex64], b: &ColBlock, n: usize) {
+    let tile = mid[b.j0 * n..(b.j0 + BLOCK) * n].chunks_exact(BLOCK);
+    if b.width == BLOCK {
+        let (c01, c23) = buf.split_at_mut(2 * n);
+        let (c0, c1) = c01.split_at_mut(n);
+        let (c2, c3) = c23.split_at_mut(n);
+        for ((((v, a0), a1), a2), a3) in tile.zip(c0).zip(c1).zip(c2).zip(c3) {
+            (*a0, *a1, *a2, *a3) = (v[0], v[1], v[2], v[3]);
+        }
+        return;
+    }
+    for (i, v) in tile.enumerate() {
+        for c in 0..b.width {
+            buf[c * n + i] = v[c];
         }
     }
 }
 
-/// Columns j0..j0 + width of the row-major `mid` <- buf (column-major).
-fn scatter(mid: &mut [Complex64], buf: &[Complex64], b: &ColBlock, n: usize, cols: usize) {
-    for (i, row) in mid.chunks_exact_mut(cols).enumerate() {
-        for (c, v) in row[b.j0..b.j0 + b.width].iter_mut().enumerate() {
-            *v = buf[c * n + i];
+/// The block's tile of `mid` <- buf (column-major).
+fn scatter(mid: &mut [Complex64], buf: &[Complex64], b: &ColBlock, n: usize) {
+    let tile = mid[b.j0 * n..(b.j0 + BLOCK) * n].chunks_exact_mut(BLOCK);
+    if b.width == BLOCK {
+        let (c0, rest) = buf.split_at(n);
+        let (c1, rest) = rest.split_at(n);
+        let (c2, c3) = rest.split_at(n);
+        for ((((v, a0), a1), a2), a3) in tile.zip(c0).zip(c1).zip(c2).zip(c3) {
+            v.copy_from_slice(&[*a0, *a1, *a2, *a3]);
+        }
+        return;
+    }
+    for (i, v) in tile.enumerate() {
+        for c in 0..b.width {
+            v[c] = buf[c * n + i];
         }
     }
 }
@@ -631,15 +665,14 @@ impl ForceWork for TetheredWork {
             for (g, c) in [gx, gy].into_iter().enumerate() {
                 zero_holes(c, b);
                 f.col_inv.process_with_scratch(c, scratch);
-                scatter(&mut mid[g], c, b, n, cols);
+                scatter(&mut mid[g], c, b, n);
             }
         }
         // Row pass, then A_ij = d_i h d_j h / 2 row by row -> row pass of 3 forward FFTs.
         for i in 0..n {
             let rr = i * n..(i + 1) * n;
-            let mr = i * cols..(i + 1) * cols;
             for g in 0..2 {
-                t.inverse(&mid[g][mr.clone()], &mut grad[g][rr.clone()]);
+                t.inverse(&mid[g], i, cols, &mut grad[g][rr.clone()]);
             }
             let [axx, ayy, axy] = &mut *rows;
             for ((((gx, gy), a), b), c) in grad[0][rr.clone()]
@@ -654,7 +687,7 @@ impl ForceWork for TetheredWork {
                 *c = 0.5 * gx * gy;
             }
             for a in 0..3 {
-                t.forward(&mut rows[a], &mut mid[2 + a][mr.clone()]);
+                t.forward(&mut rows[a], &mut mid[2 + a], i, cols);
             }
         }
         // 2. Column pass: the disc modes of A are S_ij; per disc mode the linear
@@ -669,7 +702,7 @@ impl ForceWork for TetheredWork {
             let [sa, sb, sc] = col;
             let (sa, sb, sc) = (&mut sa[..len], &mut sb[..len], &mut sc[..len]);
             for (a, c) in [&mut *sa, &mut *sb, &mut *sc].into_iter().enumerate() {
-                gather(c, &mid[2 + a], b, n, cols);
+                gather(c, &mid[2 + a], b, n);
                 f.col_fwd.process_with_scratch(c, scratch);
             }
             if let Some(y) = f.young {
@@ -726,16 +759,15 @@ impl ForceWork for TetheredWork {
             for (a, c) in [sa, sb, sc].into_iter().enumerate() {
                 zero_holes(c, b);
                 f.col_inv.process_with_scratch(c, scratch);
-                scatter(&mut mid[2 + a], c, b, n, cols);
+                scatter(&mut mid[2 + a], c, b, n);
             }
         }
         // 3. Row pass: the stress in real space, V_j = sigma_ij d_i h row by row,
         //    its row forward transforms (3 inverse, 2 forward in all).
         for i in 0..n {
             let rr = i * n..(i + 1) * n;
-            let mr = i * cols..(i + 1) * cols;
             for a in 0..3 {
-                t.inverse(&mid[2 + a][mr.clone()], &mut rows[a]);
+                t.inverse(&mid[2 + a], i, cols, &mut rows[a]);
             }
             let [sxx, syy, sxy] = &*rows;
             let [hx, hy] = &mut *grad;
@@ -752,7 +784,7 @@ impl ForceWork for TetheredWork {
                 *gy = vy;
             }
             for g in 0..2 {
-                t.forward(&mut grad[g][rr.clone()], &mut mid[g][mr.clone()]);
+                t.forward(&mut grad[g][rr.clone()], &mut mid[g], i, cols);
             }
         }
         // 4. Column pass of V; F_h = -i q_j V_j on the disc.
@@ -761,7 +793,7 @@ impl ForceWork for TetheredWork {
             let [vx, vy, _] = col;
             let (vx, vy) = (&mut vx[..len], &mut vy[..len]);
             for (g, c) in [&mut *vx, &mut *vy].into_iter().enumerate() {
-                gather(c, &mid[g], b, n, cols);
+                gather(c, &mid[g], b, n);
                 f.col_fwd.process_with_scratch(c, scratch);
             }
             for d in &b.modes {
