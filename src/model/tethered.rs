@@ -532,7 +532,12 @@ impl RowFfts {
             .chunks_exact(BLOCK * n)
             .zip(self.row_c[..cols].chunks_mut(BLOCK))
         {
-            row.copy_from_slice(&tile[i * BLOCK..i * BLOCK + row.len()]);
+            // A fixed-size copy: `copy_from_slice` of 4 values was a memcpy call.
+            let src = &tile[i * BLOCK..(i + 1) * BLOCK];
+            match <&mut [Complex64; BLOCK]>::try_from(&mut *row) {
+                Ok(r) => *r = src.try_into().expect("a tile row is BLOCK wide"),
+                Err(_) => row.copy_from_slice(&src[..row.len()]),
+            }
         }
         self.row_c[cols..].fill(Complex64::new(0.0, 0.0));
         self.row_c[0].im = 0.0;
