@@ -451,7 +451,7 @@ impl NonlinearForce for TetheredForce {
                 inv: self.row_inv.clone(),
                 norm: 1.0 / self.area,
                 cell: self.cell,
-                row_c: vec![z; n / 2 + 1],
+                row_c: vec![z; (n / 2 + 1).max(self.blocks.len() * BLOCK)],
                 rscratch: vec![z; rscratch],
             },
             mid: std::array::from_fn(|_| vec![z; self.blocks.len() * BLOCK * n]),
@@ -526,24 +526,31 @@ impl RowFfts {
     /// (the real inverse transform of a Hermitian half row, zero beyond the
     /// `cols` disc columns).
     fn inverse(&mut self, mid: &[Complex64], i: usize, cols: usize, out: &mut [f64]) {
-        let h = self.row_c.len() - 1;
         let n = out.len();
+        let h = n / 2;
+        // Whole tile rows, 4 values each (the tiles' columns beyond `cols`
+        // are never written, so zero; `row_c` is long enough for all tiles):
+        // a variable-length copy of the last tile made the compiler call
+        // memcpy for every tile.
         for (tile, row) in mid
             .chunks_exact(BLOCK * n)
-            .zip(self.row_c[..cols].chunks_mut(BLOCK))
+            .zip(self.row_c.chunks_exact_mut(BLOCK))
         {
-            // A fixed-size copy: `copy_from_slice` of 4 values was a memcpy call.
-            let src = &tile[i * BLOCK..(i + 1) * BLOCK];
-            match <&mut [Complex64; BLOCK]>::try_from(&mut *row) {
-                Ok(r) => *r = src.try_into().expect("a tile row is BLOCK wide"),
-                Err(_) => row.copy_from_slice(&src[..row.len()]),
-            }
+            let row: &mut [Complex64; BLOCK] = row.try_into().expect("BLOCK wide");
+            let src: &[Complex64; BLOCK] = tile[i * BLOCK..(i + 1) * BLOCK]
+                .try_into()
+                .expect("BLOCK wide");
+            row[0] = src[0];
+            row[1] = src[1];
+            row[2] = src[2];
+            row[3] = src[3];
         }
-        self.row_c[cols..].fill(Complex64::new(0.0, 0.0));
-        self.row_c[0].im = 0.0;
-        self.row_c[h].im = 0.0;
+        let row_c = &mut self.row_c[..h + 1];
+        row_c[cols..].fill(Complex64::new(0.0, 0.0));
+        row_c[0].im = 0.0;
+        row_c[h].im = 0.0;
         self.inv
-            .process_with_scratch(&mut self.row_c, out, &mut self.rscratch)
+            .process_with_scratch(row_c, out, &mut self.rscratch)
             .expect("buffer lengths fixed at construction");
         let norm = self.norm;
         out.iter_mut().for_each(|v| *v *= norm);
@@ -554,7 +561,7 @@ impl RowFfts {
     fn forward(&mut self, inp: &mut [f64], mid: &mut [Complex64], i: usize, cols: usize) {
         let n = inp.len();
         self.fwd
-            .process_with_scratch(inp, &mut self.row_c, &mut self.rscratch)
+            .process_with_scratch(inp, &mut self.row_c[..n / 2 + 1], &mut self.rscratch)
             .expect("buffer lengths fixed at construction");
         let cell = self.cell;
         for (tile, row) in mid
