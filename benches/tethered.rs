@@ -224,6 +224,7 @@ const TRIAL: f64 = 0.005;
 /// etd1 F etd2 F pruned normals, `ROUNDS` times), and each ratio is taken per
 /// round against the mean of the two FFT trials around it: the host's load
 /// changes within seconds, a ratio of two neighbouring trials much less.
+/// Sizes: `TETHERED_FFT_N` (default 32,64,128,256).
 fn fft_table() {
     println!(
         "## Tethered step vs its FFTs (on-CPU seconds, {ROUNDS} interleaved rounds of ~{:.0} ms trials)\n",
