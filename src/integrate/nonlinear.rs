@@ -37,6 +37,12 @@ pub trait NonlinearForce: Send + Sync {
     fn workspace(&self) -> Box<dyn ForceWork>;
     /// Lines for `flicker check`.
     fn describe(&self) -> Vec<String>;
+    /// Ascending runs of packed modes outside which N(x) is exactly +0 for
+    /// every component and every x, if the force has such a support (etd2's
+    /// correction then skips the modes outside: x - 0 c = x, the same bits).
+    fn support(&self) -> Option<Vec<std::ops::Range<usize>>> {
+        None
+    }
 }
 
 /// A per-replica force evaluator.
@@ -152,6 +158,8 @@ pub struct NonlinearIntegrator {
     kt: f64,
     dt: f64,
     slaved: Option<Slaved>,
+    /// [`NonlinearForce::support`], or all modes.
+    support: Vec<std::ops::Range<usize>>,
     pool: Mutex<Vec<Work>>,
 }
 
@@ -220,6 +228,9 @@ impl NonlinearIntegrator {
                 c
             })
             .collect();
+        let support = force
+            .support()
+            .unwrap_or_else(|| std::iter::once(0..ms.len()).collect());
         NonlinearIntegrator {
             scheme,
             force,
@@ -231,6 +242,7 @@ impl NonlinearIntegrator {
             kt,
             dt,
             slaved: None,
+            support,
             pool: Mutex::new(Vec::new()),
         }
     }
@@ -423,10 +435,18 @@ impl NonlinearIntegrator {
                 Self::eval(force, x, offset, xe, n0, false);
                 self.etd1_draw(x, n0, noise);
                 Self::eval(force, x, offset, xe, n1, false);
+                // Only on the force's support: elsewhere N(a) - N(x) = 0.
                 for c in &self.coeffs {
                     let (f, a, b) = (&mut x.c[c.comp], &n0.c[c.comp], &n1.c[c.comp]);
-                    for m in 0..self.modes {
-                        f[m] -= (b[m] - a[m]) * c.c2[m];
+                    for r in &self.support {
+                        for (((f, a), b), c2) in f[r.clone()]
+                            .iter_mut()
+                            .zip(&a[r.clone()])
+                            .zip(&b[r.clone()])
+                            .zip(&c.c2[r.clone()])
+                        {
+                            *f -= (b - a) * c2;
+                        }
                     }
                 }
             }
