@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::exact::{AffineMaps, Exact};
 use crate::integrate::explicit::{Explicit, Scheme};
-use crate::integrate::nonlinear::{NlScheme, NonlinearIntegrator, Slaved};
+use crate::integrate::nonlinear::{NlScheme, NonlinearForce, NonlinearIntegrator, Slaved};
 use crate::integrate::slaved::SlavedDraw;
 use crate::integrate::{BlockOps, Gap, Integrator, block_ops};
 use crate::kinetics::Kinetics;
@@ -15,6 +15,7 @@ use crate::observe::correlation::CorrelationSpec;
 use crate::observe::spectrum::SpectrumSpec;
 use crate::scene::{Bins, Initial, IntegratorKind, Scene};
 use std::collections::BTreeSet;
+use std::sync::Arc;
 
 /// How the integrator moves between observations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -106,6 +107,25 @@ impl Iterator for Schedule {
     }
 }
 
+/// A scheme that steps the height alone (ops[0]) with the force `f` and draws
+/// the phonons (ops[1..]) exactly given h with the full force `full`.
+fn height_only(
+    sch: NlScheme,
+    f: Arc<dyn NonlinearForce>,
+    full: Arc<dyn NonlinearForce>,
+    ops: &[BlockOps],
+    ms: &ModeSet,
+    kt: f64,
+    dt: f64,
+) -> NonlinearIntegrator {
+    NonlinearIntegrator::new(sch, f, &ops[..1], ms, kt, dt).with_slaved(Slaved::new(
+        full,
+        &ops[1..],
+        ms,
+        kt,
+    ))
+}
+
 /// The `run.presample` chain: the scene's sheet sampled by Fourier-accelerated
 /// HMC on h alone (phonons drawn exactly given h after each advance), the
 /// statics sampler, so the Langevin run starts in the nonlinear equilibrium
@@ -126,8 +146,7 @@ fn presampler(scene: &Scene, ms: &ModeSet) -> Result<(Box<dyn Integrator>, Strin
     let hmc = NlScheme::Hmc {
         steps: s.dynamics.hmc_steps,
     };
-    let p = NonlinearIntegrator::new(hmc, f, &ops[..1], ms, kt, s.dynamics.dt)
-        .with_slaved(Slaved::new(full, &ops[1..], ms, kt));
+    let p = height_only(hmc, f, full, &ops, ms, kt, s.dynamics.dt);
     let note = format!(
         "start: the flat sheet, then {} hmc trajectories of {} x dt = {:.4e} (Fourier-accelerated, h alone, u drawn given h; exact at any step: tune the step by the acceptance of a statics run with dynamics.integrator = \"hmc\" and run.initial = \"flat\"), then the equilibration (run.initial is not used)",
         scene.run.presample, s.dynamics.hmc_steps, s.dynamics.dt
@@ -249,10 +268,7 @@ impl Plan {
         let integrator: Box<dyn Integrator> = match (nl_scheme, &nonlinear) {
             (Some(sch), Some(f)) => match model.slaved_given_height(&ms) {
                 // Phonons integrated out: step the height alone, draw u given h.
-                Some(full) => Box::new(
-                    NonlinearIntegrator::new(sch, f.clone(), &ops[..1], &ms, kt, dt)
-                        .with_slaved(Slaved::new(full, &ops[1..], &ms, kt)),
-                ),
+                Some(full) => Box::new(height_only(sch, f.clone(), full, &ops, &ms, kt, dt)),
                 None => Box::new(NonlinearIntegrator::new(sch, f.clone(), &ops, &ms, kt, dt)),
             },
             (Some(sch), None) => {

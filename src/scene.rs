@@ -1271,7 +1271,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         "flat" => Initial::Flat,
         _ => Initial::Equilibrium,
     };
-    let (presample, presample_dt, presample_steps) = presampling(&r, model, integrator)?;
+    let (presample, presample_dt, presample_steps) = presampling(r, model, integrator)?;
     let checkpoint_every = r.checkpoint_every("run.checkpoint_every")?;
     let run = Run {
         steps,
