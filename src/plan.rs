@@ -459,7 +459,7 @@ impl Plan {
             if !cs.director && director_model {
                 channels.truncate(1);
             }
-            observers.push(Box::new(CorrelationSpec::new(
+            let mut spec = CorrelationSpec::new(
                 channels,
                 eigen.map(|p| (p, &eigen_rates as &dyn Fn(usize) -> [f64; 2])),
                 cname,
@@ -473,7 +473,45 @@ impl Plan {
                 &factor_for(cs.every),
                 n_obs,
                 bins_doc(cs.bins, &ms),
-            )));
+            );
+            if let Some(path) = &cs.statics {
+                let key = "observe.correlation.statics";
+                let st = crate::observe::first_cumulant::StaticSpectra::read(
+                    path,
+                    &scene,
+                    &ms,
+                    &scene.file,
+                    key,
+                )?;
+                let an = st.anomalous;
+                let range = match (cs.z_q_min.or(an.map(|a| a.q_min)), cs.z_q_max.or(an.map(|a| a.q_max))) {
+                    (Some(a), Some(b)) if a < b => (a, b),
+                    (Some(a), Some(b)) => {
+                        return Err(Error::input(format!(
+                            "{}: observe.correlation.z_q_max = {b:e} must be > z_q_min = {a:e} (one of them from the statics file's /anomalous fit)",
+                            scene.file
+                        )));
+                    }
+                    _ => {
+                        return Err(Error::input(format!(
+                            "{}: {key} = {path:?} has no /anomalous fit: give observe.correlation.z_q_min and z_q_max (the |q| range of the dynamic-exponent fit)",
+                            scene.file
+                        )));
+                    }
+                };
+                let ch = st.channel(0, 1.0, &ms, &kinetics, kt);
+                spec.set_prediction(
+                    &ms,
+                    &ch.s,
+                    &ch.gamma,
+                    n_obs,
+                    st.origin.clone(),
+                    range,
+                    an.map(|a| (a.eta, a.eta_err)),
+                    crate::model::frey_nelson::mobility_exponent(&kinetics),
+                );
+            }
+            observers.push(Box::new(spec));
         }
         if let Some(md) = &scene.observe.msd {
             let n_obs = scene.run.steps / md.every;
@@ -559,6 +597,7 @@ impl Plan {
                     &scene,
                     &ms,
                     &scene.file,
+                    "observe.scattering.statics",
                 )?),
                 None => None,
             };

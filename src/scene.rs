@@ -240,6 +240,13 @@ pub struct CorrelationSpec {
     pub bins: Bins,
     /// Director correlations too (frictional director model only).
     pub director: bool,
+    /// Tethered: an independent statics run's HDF5 file whose height spectrum
+    /// gives the first-cumulant rate of every bin (and the rate-fit windows).
+    pub statics: Option<String>,
+    /// Tethered with `statics`: the |q| range of the dynamic-exponent fit
+    /// (None: the statics file's /anomalous/q_min, q_max).
+    pub z_q_min: Option<f64>,
+    pub z_q_max: Option<f64>,
 }
 
 /// Height mean-square displacement of a membrane point.
@@ -453,6 +460,9 @@ const SCHEMA: &[&str] = &[
     "observe.correlation.max_lag",
     "observe.correlation.bins",
     "observe.correlation.director",
+    "observe.correlation.statics",
+    "observe.correlation.z_q_min",
+    "observe.correlation.z_q_max",
     "observe.flicker.every",
     "observe.flicker.segment",
     "observe.flicker.fit_omega_min",
@@ -701,6 +711,24 @@ impl Reader<'_> {
             return Err(self.bad(path, v, &format!("{}{extra}", range.describe())));
         }
         Ok(Some(x))
+    }
+
+    /// A `statics` key: the path of an independent statics run (tethered only).
+    fn statics_path(&self, path: &str, model: ModelKind) -> Result<Option<String>> {
+        match self.get(path) {
+            None => Ok(None),
+            Some(_) if model != ModelKind::Tethered => Err(Error::input(format!(
+                "{}: {path} is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
+                self.at(path),
+                model.name()
+            ))),
+            Some(Value::String(s)) if !s.trim().is_empty() => Ok(Some(s.clone())),
+            Some(v) => Err(self.bad(
+                path,
+                v,
+                "the path of a statics run's HDF5 file (a non-empty string)",
+            )),
+        }
     }
 
     fn f64(&self, path: &str, default: Option<f64>, range: Range, what: &str) -> Result<f64> {
@@ -1302,11 +1330,38 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         let default_bins = spectrum.as_ref().map(|s| s.bins).unwrap_or(Bins::Distinct);
         let bins = r.bins("observe.correlation.bins", default_bins)?;
         let director = r.director_flag("observe.correlation.director", &director_spec, true)?;
+        let statics = r.statics_path("observe.correlation.statics", model)?;
+        let z_q_min = r.f64_opt("observe.correlation.z_q_min", Range::Positive)?;
+        let z_q_max = r.f64_opt("observe.correlation.z_q_max", Range::Positive)?;
+        for key in ["observe.correlation.z_q_min", "observe.correlation.z_q_max"] {
+            if statics.is_none()
+                && let Some(v) = r.lookup(key)
+            {
+                return Err(r.bad(
+                    key,
+                    v,
+                    "used only with observe.correlation.statics (the dynamic-exponent fit needs the first-cumulant rates)",
+                ));
+            }
+        }
+        if let (Some(a), Some(b)) = (z_q_min, z_q_max)
+            && a >= b
+        {
+            let v = r.lookup("observe.correlation.z_q_max").unwrap();
+            return Err(r.bad(
+                "observe.correlation.z_q_max",
+                v,
+                &format!("> observe.correlation.z_q_min = {a:e}"),
+            ));
+        }
         Some(CorrelationSpec {
             every,
             max_lag,
             bins,
             director,
+            statics,
+            z_q_min,
+            z_q_max,
         })
     } else {
         None
@@ -1401,24 +1456,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
                 &format!("> observe.scattering.fit_t_min = {a:e}"),
             ));
         }
-        let statics = match r.get("observe.scattering.statics") {
-            None => None,
-            Some(_) if model != ModelKind::Tethered => {
-                return Err(Error::input(format!(
-                    "{}: observe.scattering.statics is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
-                    r.at("observe.scattering.statics"),
-                    model.name()
-                )));
-            }
-            Some(Value::String(s)) if !s.trim().is_empty() => Some(s.clone()),
-            Some(v) => {
-                return Err(r.bad(
-                    "observe.scattering.statics",
-                    v,
-                    "the path of a statics run's HDF5 file (a non-empty string)",
-                ));
-            }
-        };
+        let statics = r.statics_path("observe.scattering.statics", model)?;
         Some(ScatteringSpec {
             k,
             k_inplane,
@@ -2299,6 +2337,15 @@ pub fn resolved_toml(s: &Scene) -> String {
         );
         if s.membrane.director.is_some() {
             out += &format!("director = {}\n", c.director);
+        }
+        if let Some(f) = &c.statics {
+            out += &format!("statics = {f:?}\n");
+        }
+        if let Some(v) = c.z_q_min {
+            out += &format!("z_q_min = {v:e}\n");
+        }
+        if let Some(v) = c.z_q_max {
+            out += &format!("z_q_max = {v:e}\n");
         }
     }
     if let Some(sc) = &s.observe.scattering {

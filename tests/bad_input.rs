@@ -526,6 +526,21 @@ const CASES: &[(&str, &str, &str)] = &[
         "run the statics scene first",
     ),
     (
+        "correlation_statics_missing_file.toml",
+        "observe.correlation.statics = \"no/such/statics.h5\": no such file",
+        "run the statics scene first",
+    ),
+    (
+        "correlation_statics_on_helfrich.toml",
+        "observe.correlation.statics is only used by membrane.model = \"tethered\"",
+        "correlation_statics_on_helfrich.toml:24:",
+    ),
+    (
+        "correlation_z_q_min_without_statics.toml",
+        "observe.correlation.z_q_min = 0.5: must be used only with observe.correlation.statics",
+        "correlation_z_q_min_without_statics.toml:25:",
+    ),
+    (
         "statics_not_string.toml",
         "observe.scattering.statics = 3: must be the path of a statics run's HDF5 file",
         "statics_not_string.toml:24:",

@@ -40,6 +40,8 @@ mod split_merge;
 mod tethered;
 #[path = "tethered_anomalous_dynamics.rs"]
 mod tethered_anomalous_dynamics;
+#[path = "tethered_dynamic_exponent.rs"]
+mod tethered_dynamic_exponent;
 #[path = "tethered_dynamics.rs"]
 mod tethered_dynamics;
 #[path = "tradeoff.rs"]

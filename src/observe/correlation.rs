@@ -12,6 +12,7 @@ use crate::error::Result;
 use crate::grid::{Binning, ModeSet};
 use crate::integrate::Fields;
 use crate::model::Channel;
+use crate::model::frey_nelson::ETA_B_SCSA;
 use num_complex::Complex64;
 
 pub struct CorrelationSpec {
@@ -42,6 +43,63 @@ pub struct CorrelationSpec {
     /// Packed modes of the resolved bins: the only ones whose history is kept.
     tracked: Vec<u32>,
     eigen: Option<Eigen>,
+    prediction: Option<Prediction>,
+}
+
+/// The first-cumulant prediction of the height's C(q,t) from an independent
+/// statics run (tethered, `observe.correlation.statics`; docs/tethered.md,
+/// "Dynamic exponent"): per mode S e^{-Gamma_1 t}, Gamma_1 = Lambda kT/S exact
+/// as the initial decay rate. It sets the rate-fit windows (the harmonic ones are
+/// far too long for an anomalously stiffened mode) and the dynamic-exponent fit.
+pub struct Prediction {
+    source: String,
+    /// Row-major [bin, lag].
+    c: Vec<f64>,
+    /// The rate fit applied to `c` (Gamma_1 itself for a bin of one |q|).
+    rate: Vec<f64>,
+    /// Bins whose whole fit window (down to C/C(0) = e^-2) lies within max_lag:
+    /// only those enter the exponent fit, so every bin's rate is the same
+    /// fraction of its decay.
+    full: Vec<bool>,
+    z_range: (f64, f64),
+    /// The statics run's eta_b and its error.
+    eta: Option<(f64, f64)>,
+    /// Mobility exponent y of Lambda ~ q^-y (1 Zimm, 0 Rouse), if the kinetics has one.
+    y: Option<f64>,
+}
+
+/// The fit window of a correlation row: lags while C(t)/C(0) >= e^-2; 0 (an
+/// unresolved bin) when C falls below e^-3 C(0) within one lag.
+fn fit_window(row: &[f64]) -> usize {
+    if !(row[1] >= (-3.0f64).exp() * row[0]) {
+        return 0;
+    }
+    row.iter()
+        .rposition(|&v| v >= (-2.0f64).exp() * row[0])
+        .unwrap_or(0)
+        .max(1)
+}
+
+/// Weighted least-squares slope of y on x with errors sy:
+/// (slope, its error, chi^2, degrees of freedom, intercept).
+fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize, f64) {
+    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &(x, y, e) in pts {
+        let w = 1.0 / (e * e);
+        sw += w;
+        sx += w * x;
+        sy += w * y;
+        sxx += w * x * x;
+        sxy += w * x * y;
+    }
+    let d = sw * sxx - sx * sx;
+    let b = (sw * sxy - sx * sy) / d;
+    let a = (sxx * sy - sx * sxy) / d;
+    let chi2 = pts
+        .iter()
+        .map(|&(x, y, e)| ((y - a - b * x) / e).powi(2))
+        .sum();
+    (b, (sw / d).sqrt(), chi2, pts.len().saturating_sub(2), a)
 }
 
 /// Both eigen-rates of a 2x2 block from M(l) = C(l) C(0)^-1, whose eigenvalues are
@@ -157,13 +215,7 @@ impl CorrelationSpec {
         let window: Vec<usize> = (0..nb)
             .map(|b| {
                 let row = &h[b * nl..(b + 1) * nl];
-                if !(row[1] >= (-3.0f64).exp() * row[0]) {
-                    return 0;
-                }
-                row.iter()
-                    .rposition(|&v| v >= (-2.0f64).exp() * row[0])
-                    .unwrap_or(0)
-                    .max(1)
+                fit_window(row)
             })
             .collect();
         let closed_form = bins.average(mode_rate);
@@ -241,7 +293,190 @@ impl CorrelationSpec {
             comps,
             tracked,
             eigen,
+            prediction: None,
         }
+    }
+
+    /// Compare with the first-cumulant prediction: `s`, `gamma` per packed mode
+    /// (S(q) of the statics run and Lambda kT/S). The fit windows become the
+    /// prediction's, `rate_theory` (the harmonic fit) is refitted over them, and
+    /// the dynamic exponent is fitted over the bins with z_range.0 <= q <= z_range.1.
+    #[allow(clippy::too_many_arguments)]
+    pub fn set_prediction(
+        &mut self,
+        ms: &ModeSet,
+        s: &[f64],
+        gamma: &[f64],
+        n_obs: u64,
+        source: String,
+        z_range: (f64, f64),
+        eta: Option<(f64, f64)>,
+        y: Option<f64>,
+    ) {
+        let (nb, nl) = (self.bins.len(), self.lags());
+        let mut c = vec![0.0; nb * nl];
+        for l in 0..nl {
+            let t = l as f64 * self.dt_lag;
+            let col = self.bins.average(|m| s[m] * (-gamma[m] * t).exp());
+            for (b, v) in col.into_iter().enumerate() {
+                c[b * nl + l] = v;
+            }
+        }
+        let row = |b: usize| &c[b * nl..(b + 1) * nl];
+        // q = 0 (pinned, C = 0) is unresolved.
+        self.window = (0..nb)
+            .map(|b| if row(b)[0] > 0.0 { fit_window(row(b)) } else { 0 })
+            .collect();
+        let full = (0..nb)
+            .map(|b| self.window[b] > 0 && row(b)[nl - 1] < (-2.0f64).exp() * row(b)[0])
+            .collect();
+        let rate = (0..nb)
+            .map(|b| match self.window[b] {
+                0 => f64::NAN,
+                w => fit_rate(row(b), self.dt_lag, w),
+            })
+            .collect();
+        for b in 0..nb {
+            if self.window[b] > 0 {
+                let h = &self.theory[0][b * nl..(b + 1) * nl];
+                self.rate_theory[b] = fit_rate(h, self.dt_lag, self.window[b]);
+            }
+        }
+        // Blocks of 20 first-cumulant times of |x_q|^2 (the true decay is slower,
+        // Jensen, so the harmonic blocks would be far longer than needed).
+        let samples = n_obs.saturating_sub(self.max_lag as u64);
+        let f2 = bin_factors(&self.bins, &|m| (-2.0 * gamma[m] * self.dt_lag).exp());
+        self.block_len = f2
+            .iter()
+            .map(|&f| block_len_for(f, samples, 256).max((4 * nl as u64).min(samples.max(1))))
+            .collect();
+        let window = &self.window;
+        let bins = &self.bins;
+        self.tracked = (0..ms.len() as u32)
+            .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0)
+            .collect();
+        self.prediction = Some(Prediction {
+            source,
+            c,
+            rate,
+            full,
+            z_range,
+            eta,
+            y,
+        });
+    }
+
+    /// The prediction's datasets and the dynamic-exponent fit; the summary lines.
+    fn predicted(&self, p: &Prediction, rate: &[f64], rate_err: &[f64], sec: &mut Section) -> String {
+        let (nb, nl) = (self.bins.len(), self.lags());
+        sec.datasets
+            .push(("C_prediction".into(), Data::F64x2(p.c.clone(), nb, nl)));
+        sec.datasets
+            .push(("rate_prediction".into(), Data::F64(p.rate.clone())));
+        sec.string_attrs
+            .push(("prediction_source".into(), p.source.clone()));
+        let (lo, hi) = p.z_range;
+        let used: Vec<usize> = (0..nb)
+            .filter(|&b| {
+                let q = self.bins.q[b];
+                p.full[b]
+                    && q >= lo
+                    && q <= hi
+                    && rate[b] > 0.0
+                    && rate_err[b] > 0.0
+                    && rate_err[b].is_finite()
+            })
+            .collect();
+        let mut text = format!(
+            "First-cumulant prediction C = S e^(-Gamma_1 t), Gamma_1 = Lambda kT/S, S from {} (the fit windows above are the prediction's)\n",
+            p.source
+        );
+        let ratio: Vec<f64> = used.iter().map(|&b| rate[b] / p.rate[b]).collect();
+        if used.len() < 3 {
+            text += &format!(
+                "  dynamic exponent: not fitted, {} bin(s) in [{lo:.4e}, {hi:.4e}] with a whole fit window (need 3: raise observe.correlation.max_lag or widen z_q_min .. z_q_max)\n",
+                used.len()
+            );
+            return text;
+        }
+        let pts: Vec<(f64, f64, f64)> = used
+            .iter()
+            .map(|&b| (self.bins.q[b].ln(), rate[b].ln(), rate_err[b] / rate[b]))
+            .collect();
+        let (zd, ze, chi2, dof, _) = weighted_line(&pts);
+        // The bins are independent modes, so chi^2/dof > 1 means scatter beyond
+        // the error bars (a law that is not one power): the error grows with it.
+        let birge = if dof > 0 { (chi2 / dof as f64).max(1.0).sqrt() } else { 1.0 };
+        let ze = ze * birge;
+        let pred: Vec<(f64, f64, f64)> = used
+            .iter()
+            .zip(&pts)
+            .map(|(&b, &(x, _, e))| (x, p.rate[b].ln(), e))
+            .collect();
+        let zp = weighted_line(&pred).0;
+        let scalar = |v: f64| Data::F64(vec![v]);
+        sec.datasets.push(("dynamic_exponent".into(), scalar(zd)));
+        sec.datasets.push(("dynamic_exponent_err".into(), scalar(ze)));
+        sec.datasets
+            .push(("dynamic_exponent_prediction".into(), scalar(zp)));
+        sec.datasets
+            .push(("dynamic_exponent_chi2".into(), scalar(chi2)));
+        sec.datasets.push((
+            "dynamic_exponent_bins".into(),
+            Data::U64(vec![used.len() as u64]),
+        ));
+        sec.datasets.push((
+            "dynamic_exponent_q_min".into(),
+            scalar(self.bins.q[used[0]]),
+        ));
+        sec.datasets.push((
+            "dynamic_exponent_q_max".into(),
+            scalar(self.bins.q[*used.last().unwrap()]),
+        ));
+        let (rmin, rmax) = ratio
+            .iter()
+            .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
+        text += &format!(
+            "  dynamic exponent (rate ~ q^z, weighted fit over {} bins with |q| in [{:.4e}, {:.4e}]): z = {zd:.4} +- {ze:.4} (chi^2 = {chi2:.1} for {dof} dof{}); the prediction's rates give z = {zp:.4}; measured/predicted rate {rmin:.3} .. {rmax:.3} (Jensen: <= 1)\n",
+            used.len(),
+            self.bins.q[used[0]],
+            self.bins.q[*used.last().unwrap()],
+            if birge > 1.0 {
+                format!(", error scaled by {birge:.2}")
+            } else {
+                String::new()
+            }
+        );
+        if let Some((eta, eta_err)) = p.eta {
+            // MSD ~ t^((2 - eta)/z) for any scaling function of C(q,t)/S = f(q^z t).
+            let alpha = (2.0 - eta) / zd;
+            let alpha_err =
+                ((eta_err / zd).powi(2) + ((2.0 - eta) * ze / (zd * zd)).powi(2)).sqrt();
+            sec.datasets.push(("alpha_scaling".into(), scalar(alpha)));
+            sec.datasets
+                .push(("alpha_scaling_err".into(), scalar(alpha_err)));
+            text += &format!(
+                "  scaling exponent of S(k,t) in the infinite sheet, alpha = (2 - eta_b)/z = {alpha:.4} +- {alpha_err:.4} (eta_b = {eta:.4} +- {eta_err:.4} from the statics run)\n"
+            );
+            if let Some(y) = p.y {
+                let z_fn = |e: f64| 4.0 - e - y;
+                let fn_here = (2.0 - eta) / z_fn(eta);
+                let fn_scsa = (2.0 - ETA_B_SCSA) / z_fn(ETA_B_SCSA);
+                sec.datasets.push((
+                    "alpha_frey_nelson".into(),
+                    Data::F64(vec![fn_here, fn_scsa]),
+                ));
+                sec.datasets
+                    .push(("dynamic_exponent_frey_nelson".into(), scalar(z_fn(eta))));
+                text += &format!(
+                    "  Frey–Nelson: z = 4 - eta_b - y = {:.4} (y = {y}), alpha = (2 - eta_b)/z = {fn_here:.4} at this eta_b (z-score {:.2}), {fn_scsa:.4} at eta_b = {ETA_B_SCSA} (z-score {:.2})\n",
+                    z_fn(eta),
+                    (alpha - fn_here) / alpha_err,
+                    (alpha - fn_scsa) / alpha_err
+                );
+            }
+        }
+        text
     }
 
     fn lags(&self) -> usize {
@@ -441,6 +676,10 @@ impl ObserverSpec for CorrelationSpec {
         sec.datasets
             .push(("rate_err".into(), Data::F64(rate_err.clone())));
         sec.datasets.push(("rate_z".into(), Data::F64(z.clone())));
+        let exponent = self
+            .prediction
+            .as_ref()
+            .map(|p| self.predicted(p, &rate, &rate_err, &mut sec));
         let mut zr = Vec::new();
         if let Some(e) = &self.eigen {
             let th: Vec<f64> = e.theory.iter().flatten().copied().collect();
@@ -493,6 +732,9 @@ impl ObserverSpec for CorrelationSpec {
             chi2 / nz as f64,
             chi2c / nzc as f64
         );
+        if let Some(text) = exponent {
+            r += &text;
+        }
         for (name, zc) in &zc_all[1..] {
             let (n, chi2, _) = z_stats(zc);
             r += &format!(

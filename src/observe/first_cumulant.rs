@@ -25,6 +25,17 @@ pub struct StaticSpectra {
     /// h, u_L, u_T: mean and error per bin.
     s: [Vec<f64>; 3],
     err: [Vec<f64>; 3],
+    /// The statics run's `/anomalous` fit, when it has one.
+    pub anomalous: Option<AnomalousFit>,
+}
+
+/// eta_b of a statics run with its error and the |q| range it was fitted over.
+#[derive(Clone, Copy, Debug)]
+pub struct AnomalousFit {
+    pub eta: f64,
+    pub eta_err: f64,
+    pub q_min: f64,
+    pub q_max: f64,
 }
 
 /// One field direction's prediction: per packed mode S and Gamma, and the bin.
@@ -40,13 +51,10 @@ pub struct Channel {
 
 impl StaticSpectra {
     /// Read and check `path`: a tethered run of the same membrane and box with
-    /// `observe.spectrum.bins = "distinct"`. `key_at` names the scene key for errors.
-    pub fn read(path: &str, scene: &Scene, ms: &ModeSet, key_at: &str) -> Result<Self> {
-        let bad = |why: String| {
-            Error::input(format!(
-                "{key_at}: observe.scattering.statics = {path:?}: {why}"
-            ))
-        };
+    /// `observe.spectrum.bins = "distinct"`. `key_at` names the scene file and
+    /// `key` the scene key, for errors.
+    pub fn read(path: &str, scene: &Scene, ms: &ModeSet, key_at: &str, key: &str) -> Result<Self> {
+        let bad = |why: String| Error::input(format!("{key_at}: {key} = {path:?}: {why}"));
         if !std::path::Path::new(path).is_file() {
             return Err(bad(
                 "no such file (run the statics scene first; the path is relative to the working directory)".into(),
@@ -117,12 +125,32 @@ impl StaticSpectra {
             st.run.seed,
             st.run.replicas
         );
+        let scalar = |name: &str| -> Result<Option<f64>> {
+            Ok(r.dataset_f64(&format!("anomalous/{name}"))?
+                .and_then(|(v, _)| v.first().copied())
+                .filter(|x| x.is_finite()))
+        };
+        let anomalous = match (
+            scalar("eta")?,
+            scalar("eta_err")?,
+            scalar("q_min")?,
+            scalar("q_max")?,
+        ) {
+            (Some(eta), Some(eta_err), Some(q_min), Some(q_max)) => Some(AnomalousFit {
+                eta,
+                eta_err,
+                q_min,
+                q_max,
+            }),
+            _ => None,
+        };
         Ok(StaticSpectra {
             file: path.to_string(),
             origin,
             bin_of: bins.bin_of,
             s,
             err,
+            anomalous,
         })
     }
 
@@ -256,6 +284,7 @@ mod tests {
             bin_of: bins.bin_of.clone(),
             s: [s.clone(), s.clone(), s],
             err: [err.clone(), err.clone(), err],
+            anomalous: None,
         };
         let ch = spectra.channel(0, 1.0, &ms, &kin, kt);
         let (msd, pert) = msd_and_perturbations(&ms, &[ch], 20, 0.3);

@@ -1,0 +1,106 @@
+//! The dynamic exponent of the tethered sheet's height modes
+//! (`observe.correlation.statics`, docs/tethered.md, "Dynamic exponent"): the
+//! per-bin relaxation rates of C(q,t) fitted over the first-cumulant windows of an
+//! independent statics run, rate ~ q^z, in the harmonic limit (kT = 1e-4), where
+//! z = 3 (Zimm) and 4 (Rouse) exactly and every bin's rate is Lambda kT/S.
+
+use crate::common::*;
+use std::process::Command;
+
+const SHEET: &str = "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 1.0\nlame_lambda = 1.0\nkT = 1e-4\n\n[box]\nn = 16\nlength = 16.0\n\n";
+
+/// HMC statics of the sheet (harmonic limit: S = kT/(kappa q^4) within errors).
+fn statics(dir: &std::path::Path) -> std::path::PathBuf {
+    let toml = dir.join("statics.toml");
+    let h5 = dir.join("statics.h5");
+    std::fs::write(
+        &toml,
+        format!(
+            "{SHEET}[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.3\n\n[run]\nsteps = 4000\nequilibration = 100\nreplicas = 4\nseed = 31\n\n[observe.spectrum]\nevery = 1\nbins = \"distinct\"\n"
+        ),
+    )
+    .unwrap();
+    let out = Command::new(BIN)
+        .args(["run", toml.to_str().unwrap(), "--quiet", "--force", "--out"])
+        .arg(&h5)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "statics run: {out:?}");
+    h5
+}
+
+/// etd2 dynamics, lag 0.5 up to t = 150 (2/Gamma_1 of the slowest fitted bin);
+/// the exponent fitted over 0.39 <= |q| <= 1.6 (rates 1/67 .. 1 for Zimm).
+fn dynamics(kinetics: &str, statics: &str) -> String {
+    format!(
+        "{SHEET}[dynamics]\n{kinetics}\nintegrator = \"etd2\"\ndt = 0.1\n\n[run]\nsteps = 24000\nequilibration = 2000\nreplicas = 8\nseed = 32\n\n[observe.correlation]\nevery = 5\nmax_lag = 300\nstatics = {statics:?}\nz_q_min = 0.39\nz_q_max = 1.6\n"
+    )
+}
+
+fn one(x: &[f64]) -> f64 {
+    assert_eq!(x.len(), 1);
+    x[0]
+}
+
+/// Pass: for each kinetics the fitted z equals the prediction's within 4 errors,
+/// and each bin's rate its first-cumulant rate (chi-square of the z-scores over the
+/// fitted bins). Must fail, and do: each run's z against the other kinetics' value
+/// (z = 4 for the Zimm run, 3 for the Rouse run), and the Zimm run's rates against
+/// a prediction with the viscosity 20 % high.
+#[test]
+fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
+    let dir = std::env::temp_dir().join(format!("flicker-tdynz-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let st = statics(&dir);
+    let st = st.to_str().unwrap();
+    for (kin, expect, other) in [
+        ("kinetics = \"zimm\"\nviscosity = 1.0", 3.0, 4.0),
+        ("kinetics = \"rouse\"\nfriction = 1.0", 4.0, 3.0),
+    ] {
+        let secs = run(&dynamics(kin, st), &[]);
+        let s = section(&secs, "correlation");
+        let (z, ze, zp) = (
+            one(data(s, "dynamic_exponent")),
+            one(data(s, "dynamic_exponent_err")),
+            one(data(s, "dynamic_exponent_prediction")),
+        );
+        let (lo, hi) = (
+            one(data(s, "dynamic_exponent_q_min")),
+            one(data(s, "dynamic_exponent_q_max")),
+        );
+        eprintln!(
+            "{kin:?}: z = {z:.4} +- {ze:.4}, prediction {zp:.4}, closed form {expect}; chi^2 {:.1}, |q| in [{lo:.3}, {hi:.3}]",
+            one(data(s, "dynamic_exponent_chi2"))
+        );
+        assert!(
+            (zp - expect).abs() < 0.05,
+            "prediction z = {zp} (statics harmonic within its errors)"
+        );
+        assert!(
+            ((z - zp) / ze).abs() < 4.0,
+            "z = {z} +- {ze} against the prediction {zp}"
+        );
+        assert!(
+            ((z - other) / ze).abs() > 4.0,
+            "must fail: z = {z} +- {ze} not distinguished from {other}"
+        );
+        let (q, rate, err, pred) = (
+            data(s, "q"),
+            data(s, "rate"),
+            data(s, "rate_err"),
+            data(s, "rate_prediction"),
+        );
+        let used: Vec<usize> = (0..q.len())
+            .filter(|&b| q[b] >= lo && q[b] <= hi && rate[b].is_finite())
+            .collect();
+        let pick = |v: &[f64], k: f64| -> Vec<f64> { used.iter().map(|&b| k * v[b]).collect() };
+        let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, 1.0));
+        assert_consistent(&zs, &format!("{kin:?}: rates against Lambda kT/S"));
+        if expect == 3.0 {
+            // Viscosity 20 % high: every Zimm rate 1/1.2 of the prediction.
+            let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, 1.0 / 1.2));
+            assert_inconsistent(&zs, "Zimm rates against a viscosity 20 % high");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
