@@ -11,9 +11,9 @@ use std::process::Command;
 
 /// The sheet of configs/tethered-anomalous-*.toml: 32^2, kT = 2, kappa = 1,
 /// mu = lambda = 10 (q_th = 1.78 = 0.85 of the disc radius).
-const SHEET: &str = "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 10.0\nlame_lambda = 10.0\nkT = 2.0\n\n[box]\nn = 32\nlength = 32.0\n\n";
+pub const SHEET: &str = "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 10.0\nlame_lambda = 10.0\nkT = 2.0\n\n[box]\nn = 32\nlength = 32.0\n\n";
 
-fn statics_scene() -> String {
+pub fn statics_scene() -> String {
     format!(
         "{SHEET}[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.1\nhmc_steps = 15\n\n[run]\nsteps = 2000\nequilibration = 200\ninitial = \"flat\"\nreplicas = 8\nseed = 12\n\n[observe.spectrum]\nevery = 1\nbins = \"distinct\"\n"
     )

@@ -104,3 +104,67 @@ fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The anomalous 32^2 Zimm sheet (configs/tethered-anomalous-*.toml): an HMC
+/// statics run for eta_b and Gamma_1, then 8 replicas x t = 2000 of etd2 from a
+/// presampled start; lags of 1 up to t = 200 cover the q_min bin's window.
+/// Ignored by default (about 300 s CPU). Run with
+/// `cargo test --test suite tethered_dynamic_exponent:: -- --ignored --nocapture`.
+fn anomalous_dynamics(statics: &str) -> String {
+    format!(
+        "{}[dynamics]\nkinetics = \"zimm\"\nviscosity = 1.0\nintegrator = \"etd2\"\ndt = 0.02\n\n[run]\nsteps = 100000\nequilibration = 100\npresample = 200\npresample_dt = 0.1\npresample_steps = 15\nreplicas = 8\nseed = 77\n\n[observe.correlation]\nevery = 50\nmax_lag = 200\nstatics = {statics:?}\nz_q_min = 0.19\nz_q_max = 0.89\n",
+        crate::tethered_anomalous_dynamics::SHEET
+    )
+}
+
+/// Pass: alpha = (2 - eta_b)/z within 4 errors of Frey–Nelson's (2 - eta_b)/(3 - eta_b)
+/// at the run's own eta_b, z within 4 errors of the first cumulant's, and no bin's
+/// rate above its Gamma_1 by more than 4 errors (Jensen). Must fail, and does: z
+/// against the harmonic Zimm value 3 and alpha against the harmonic 2/3.
+#[test]
+#[ignore]
+fn anomalous_dynamic_exponent_gives_frey_nelson_alpha() {
+    let dir = std::env::temp_dir().join(format!("flicker-tdynza-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let toml = dir.join("statics.toml");
+    let h5 = dir.join("statics.h5");
+    std::fs::write(&toml, crate::tethered_anomalous_dynamics::statics_scene()).unwrap();
+    let out = Command::new(BIN)
+        .args(["run", toml.to_str().unwrap(), "--quiet", "--force", "--out"])
+        .arg(&h5)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "statics run: {out:?}");
+    let secs = run(&anomalous_dynamics(h5.to_str().unwrap()), &[]);
+    let s = section(&secs, "correlation");
+    let (z, ze, zp) = (
+        one(data(s, "dynamic_exponent")),
+        one(data(s, "dynamic_exponent_err")),
+        one(data(s, "dynamic_exponent_prediction")),
+    );
+    let (a, ae) = (one(data(s, "alpha_scaling")), one(data(s, "alpha_scaling_err")));
+    let fnl = data(s, "alpha_frey_nelson");
+    eprintln!(
+        "z = {z:.4} +- {ze:.4} (prediction {zp:.4}); alpha = {a:.4} +- {ae:.4}, Frey–Nelson {:.4} at this eta_b, {:.4} at 0.821",
+        fnl[0], fnl[1]
+    );
+    assert!(((z - zp) / ze).abs() < 4.0, "z against the first cumulant's");
+    assert!(((a - fnl[0]) / ae).abs() < 4.0, "alpha against Frey–Nelson");
+    assert!(((z - 3.0) / ze).abs() > 4.0, "must fail: z against harmonic 3");
+    assert!(((a - 2.0 / 3.0) / ae).abs() > 4.0, "must fail: alpha against 2/3");
+    let (rate, err, pred) = (data(s, "rate"), data(s, "rate_err"), data(s, "rate_prediction"));
+    let q = data(s, "q");
+    for b in 0..q.len() {
+        if q[b] >= 0.19 && q[b] <= 0.89 && rate[b].is_finite() {
+            assert!(
+                rate[b] < pred[b] + 4.0 * err[b],
+                "q = {}: rate {} +- {} above Gamma_1 = {}",
+                q[b],
+                rate[b],
+                err[b],
+                pred[b]
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
