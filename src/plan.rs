@@ -484,7 +484,10 @@ impl Plan {
                     key,
                 )?;
                 let an = st.anomalous;
-                let range = match (cs.z_q_min.or(an.map(|a| a.q_min)), cs.z_q_max.or(an.map(|a| a.q_max))) {
+                let range = match (
+                    cs.z_q_min.or(an.map(|a| a.q_min)),
+                    cs.z_q_max.or(an.map(|a| a.q_max)),
+                ) {
                     (Some(a), Some(b)) if a < b => (a, b),
                     (Some(a), Some(b)) => {
                         return Err(Error::input(format!(

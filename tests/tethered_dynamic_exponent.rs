@@ -142,17 +142,33 @@ fn anomalous_dynamic_exponent_gives_frey_nelson_alpha() {
         one(data(s, "dynamic_exponent_err")),
         one(data(s, "dynamic_exponent_prediction")),
     );
-    let (a, ae) = (one(data(s, "alpha_scaling")), one(data(s, "alpha_scaling_err")));
+    let (a, ae) = (
+        one(data(s, "alpha_scaling")),
+        one(data(s, "alpha_scaling_err")),
+    );
     let fnl = data(s, "alpha_frey_nelson");
     eprintln!(
         "z = {z:.4} +- {ze:.4} (prediction {zp:.4}); alpha = {a:.4} +- {ae:.4}, Frey–Nelson {:.4} at this eta_b, {:.4} at 0.821",
         fnl[0], fnl[1]
     );
-    assert!(((z - zp) / ze).abs() < 4.0, "z against the first cumulant's");
+    assert!(
+        ((z - zp) / ze).abs() < 4.0,
+        "z against the first cumulant's"
+    );
     assert!(((a - fnl[0]) / ae).abs() < 4.0, "alpha against Frey–Nelson");
-    assert!(((z - 3.0) / ze).abs() > 4.0, "must fail: z against harmonic 3");
-    assert!(((a - 2.0 / 3.0) / ae).abs() > 4.0, "must fail: alpha against 2/3");
-    let (rate, err, pred) = (data(s, "rate"), data(s, "rate_err"), data(s, "rate_prediction"));
+    assert!(
+        ((z - 3.0) / ze).abs() > 4.0,
+        "must fail: z against harmonic 3"
+    );
+    assert!(
+        ((a - 2.0 / 3.0) / ae).abs() > 4.0,
+        "must fail: alpha against 2/3"
+    );
+    let (rate, err, pred) = (
+        data(s, "rate"),
+        data(s, "rate_err"),
+        data(s, "rate_prediction"),
+    );
     let q = data(s, "q");
     for b in 0..q.len() {
         if q[b] >= 0.19 && q[b] <= 0.89 && rate[b].is_finite() {

@@ -325,7 +325,13 @@ impl CorrelationSpec {
         let row = |b: usize| &c[b * nl..(b + 1) * nl];
         // q = 0 (pinned, C = 0) is unresolved.
         self.window = (0..nb)
-            .map(|b| if row(b)[0] > 0.0 { fit_window(row(b)) } else { 0 })
+            .map(|b| {
+                if row(b)[0] > 0.0 {
+                    fit_window(row(b))
+                } else {
+                    0
+                }
+            })
             .collect();
         let full = (0..nb)
             .map(|b| self.window[b] > 0 && row(b)[nl - 1] < (-2.0f64).exp() * row(b)[0])
@@ -367,7 +373,13 @@ impl CorrelationSpec {
     }
 
     /// The prediction's datasets and the dynamic-exponent fit; the summary lines.
-    fn predicted(&self, p: &Prediction, rate: &[f64], rate_err: &[f64], sec: &mut Section) -> String {
+    fn predicted(
+        &self,
+        p: &Prediction,
+        rate: &[f64],
+        rate_err: &[f64],
+        sec: &mut Section,
+    ) -> String {
         let (nb, nl) = (self.bins.len(), self.lags());
         sec.datasets
             .push(("C_prediction".into(), Data::F64x2(p.c.clone(), nb, nl)));
@@ -406,7 +418,11 @@ impl CorrelationSpec {
         let (zd, ze, chi2, dof, _) = weighted_line(&pts);
         // The bins are independent modes, so chi^2/dof > 1 means scatter beyond
         // the error bars (a law that is not one power): the error grows with it.
-        let birge = if dof > 0 { (chi2 / dof as f64).max(1.0).sqrt() } else { 1.0 };
+        let birge = if dof > 0 {
+            (chi2 / dof as f64).max(1.0).sqrt()
+        } else {
+            1.0
+        };
         let ze = ze * birge;
         let pred: Vec<(f64, f64, f64)> = used
             .iter()
@@ -416,7 +432,8 @@ impl CorrelationSpec {
         let zp = weighted_line(&pred).0;
         let scalar = |v: f64| Data::F64(vec![v]);
         sec.datasets.push(("dynamic_exponent".into(), scalar(zd)));
-        sec.datasets.push(("dynamic_exponent_err".into(), scalar(ze)));
+        sec.datasets
+            .push(("dynamic_exponent_err".into(), scalar(ze)));
         sec.datasets
             .push(("dynamic_exponent_prediction".into(), scalar(zp)));
         sec.datasets
@@ -883,6 +900,19 @@ impl ObserverSpec for CorrelationSpec {
             self.tracked.len(),
             self.block_len.iter().min().unwrap_or(&0),
             self.block_len.iter().max().unwrap_or(&0)
-        )
+        ) + &self
+            .prediction
+            .as_ref()
+            .map(|p| {
+                let nb = self.bins.len();
+                let fits = (0..nb)
+                    .filter(|&b| p.full[b] && self.bins.q[b] >= p.z_range.0 && self.bins.q[b] <= p.z_range.1)
+                    .count();
+                format!(
+                    "; rate windows and blocks from the first-cumulant prediction of {}; dynamic exponent over |q| in [{:.4e}, {:.4e}]: {fits} bins whose window fits in the lags",
+                    p.source, p.z_range.0, p.z_range.1
+                )
+            })
+            .unwrap_or_default()
     }
 }
