@@ -5,21 +5,23 @@
 //! z = 3 (Zimm) and 4 (Rouse) exactly and every bin's rate is Lambda kT/S.
 
 use crate::common::*;
+use flicker::observe::Section;
 use std::process::Command;
 
 const SHEET: &str = "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 1.0\nlame_lambda = 1.0\nkT = 1e-4\n\n[box]\nn = 16\nlength = 16.0\n\n";
 
 /// HMC statics of the sheet (harmonic limit: S = kT/(kappa q^4) within errors).
-fn statics(dir: &std::path::Path) -> std::path::PathBuf {
+fn statics() -> String {
+    format!(
+        "{SHEET}[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.3\n\n[run]\nsteps = 4000\nequilibration = 100\nreplicas = 4\nseed = 31\n\n[observe.spectrum]\nevery = 1\nbins = \"distinct\"\n"
+    )
+}
+
+/// Run the statics scene `text` through the binary into `dir`; its file.
+fn run_statics(dir: &std::path::Path, text: &str) -> std::path::PathBuf {
     let toml = dir.join("statics.toml");
     let h5 = dir.join("statics.h5");
-    std::fs::write(
-        &toml,
-        format!(
-            "{SHEET}[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.3\n\n[run]\nsteps = 4000\nequilibration = 100\nreplicas = 4\nseed = 31\n\n[observe.spectrum]\nevery = 1\nbins = \"distinct\"\n"
-        ),
-    )
-    .unwrap();
+    std::fs::write(&toml, text).unwrap();
     let out = Command::new(BIN)
         .args(["run", toml.to_str().unwrap(), "--quiet", "--force", "--out"])
         .arg(&h5)
@@ -42,6 +44,15 @@ fn one(x: &[f64]) -> f64 {
     x[0]
 }
 
+/// (z, its error, the prediction's z) of a correlation section.
+fn exponents(s: &Section) -> (f64, f64, f64) {
+    (
+        one(data(s, "dynamic_exponent")),
+        one(data(s, "dynamic_exponent_err")),
+        one(data(s, "dynamic_exponent_prediction")),
+    )
+}
+
 /// Pass: for each kinetics the fitted z equals the prediction's within 4 errors,
 /// and each bin's rate its first-cumulant rate (chi-square of the z-scores over the
 /// fitted bins). Must fail, and do: each run's z against the other kinetics' value
@@ -51,7 +62,7 @@ fn one(x: &[f64]) -> f64 {
 fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
     let dir = std::env::temp_dir().join(format!("flicker-tdynz-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let st = statics(&dir);
+    let st = run_statics(&dir, &statics());
     let st = st.to_str().unwrap();
     for (kin, expect, other) in [
         ("kinetics = \"zimm\"\nviscosity = 1.0", 3.0, 4.0),
@@ -59,11 +70,7 @@ fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
     ] {
         let secs = run(&dynamics(kin, st), &[]);
         let s = section(&secs, "correlation");
-        let (z, ze, zp) = (
-            one(data(s, "dynamic_exponent")),
-            one(data(s, "dynamic_exponent_err")),
-            one(data(s, "dynamic_exponent_prediction")),
-        );
+        let (z, ze, zp) = exponents(s);
         let (lo, hi) = (
             one(data(s, "dynamic_exponent_q_min")),
             one(data(s, "dynamic_exponent_q_max")),
@@ -126,22 +133,10 @@ fn anomalous_dynamics(statics: &str) -> String {
 fn anomalous_dynamic_exponent_gives_frey_nelson_alpha() {
     let dir = std::env::temp_dir().join(format!("flicker-tdynza-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let toml = dir.join("statics.toml");
-    let h5 = dir.join("statics.h5");
-    std::fs::write(&toml, crate::tethered_anomalous_dynamics::statics_scene()).unwrap();
-    let out = Command::new(BIN)
-        .args(["run", toml.to_str().unwrap(), "--quiet", "--force", "--out"])
-        .arg(&h5)
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "statics run: {out:?}");
+    let h5 = run_statics(&dir, &crate::tethered_anomalous_dynamics::statics_scene());
     let secs = run(&anomalous_dynamics(h5.to_str().unwrap()), &[]);
     let s = section(&secs, "correlation");
-    let (z, ze, zp) = (
-        one(data(s, "dynamic_exponent")),
-        one(data(s, "dynamic_exponent_err")),
-        one(data(s, "dynamic_exponent_prediction")),
-    );
+    let (z, ze, zp) = exponents(s);
     let (a, ae) = (
         one(data(s, "alpha_scaling")),
         one(data(s, "alpha_scaling_err")),
