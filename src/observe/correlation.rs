@@ -81,8 +81,8 @@ fn fit_window(row: &[f64]) -> usize {
 }
 
 /// Weighted least-squares slope of y on x with errors sy:
-/// (slope, its error, chi^2, degrees of freedom, intercept).
-fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize, f64) {
+/// (slope, its error, chi^2, degrees of freedom).
+fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize) {
     let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for &(x, y, e) in pts {
         let w = 1.0 / (e * e);
@@ -99,7 +99,7 @@ fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize, f64) {
         .iter()
         .map(|&(x, y, e)| ((y - a - b * x) / e).powi(2))
         .sum();
-    (b, (sw / d).sqrt(), chi2, pts.len().saturating_sub(2), a)
+    (b, (sw / d).sqrt(), chi2, pts.len().saturating_sub(2))
 }
 
 /// Both eigen-rates of a 2x2 block from M(l) = C(l) C(0)^-1, whose eigenvalues are
@@ -372,6 +372,13 @@ impl CorrelationSpec {
         });
     }
 
+    /// Bins in the exponent fit's |q| range whose whole window fits in the lags.
+    fn z_bins<'a>(&'a self, p: &'a Prediction) -> impl Iterator<Item = usize> + 'a {
+        let (lo, hi) = p.z_range;
+        (0..self.bins.len())
+            .filter(move |&b| p.full[b] && self.bins.q[b] >= lo && self.bins.q[b] <= hi)
+    }
+
     /// The prediction's datasets and the dynamic-exponent fit; the summary lines.
     fn predicted(
         &self,
@@ -388,16 +395,9 @@ impl CorrelationSpec {
         sec.string_attrs
             .push(("prediction_source".into(), p.source.clone()));
         let (lo, hi) = p.z_range;
-        let used: Vec<usize> = (0..nb)
-            .filter(|&b| {
-                let q = self.bins.q[b];
-                p.full[b]
-                    && q >= lo
-                    && q <= hi
-                    && rate[b] > 0.0
-                    && rate_err[b] > 0.0
-                    && rate_err[b].is_finite()
-            })
+        let used: Vec<usize> = self
+            .z_bins(p)
+            .filter(|&b| rate[b] > 0.0 && rate_err[b] > 0.0 && rate_err[b].is_finite())
             .collect();
         let mut text = format!(
             "First-cumulant prediction C = S e^(-Gamma_1 t), Gamma_1 = Lambda kT/S, S from {} (the fit windows above are the prediction's)\n",
@@ -415,7 +415,7 @@ impl CorrelationSpec {
             .iter()
             .map(|&b| (self.bins.q[b].ln(), rate[b].ln(), rate_err[b] / rate[b]))
             .collect();
-        let (zd, ze, chi2, dof, _) = weighted_line(&pts);
+        let (zd, ze, chi2, dof) = weighted_line(&pts);
         // The bins are independent modes, so chi^2/dof > 1 means scatter beyond
         // the error bars (a law that is not one power): the error grows with it.
         let birge = if dof > 0 {
@@ -904,10 +904,7 @@ impl ObserverSpec for CorrelationSpec {
             .prediction
             .as_ref()
             .map(|p| {
-                let nb = self.bins.len();
-                let fits = (0..nb)
-                    .filter(|&b| p.full[b] && self.bins.q[b] >= p.z_range.0 && self.bins.q[b] <= p.z_range.1)
-                    .count();
+                let fits = self.z_bins(p).count();
                 format!(
                     "; rate windows and blocks from the first-cumulant prediction of {}; dynamic exponent over |q| in [{:.4e}, {:.4e}]: {fits} bins whose window fits in the lags",
                     p.source, p.z_range.0, p.z_range.1
