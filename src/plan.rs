@@ -474,47 +474,110 @@ impl Plan {
                 n_obs,
                 bins_doc(cs.bins, &ms),
             );
-            if let Some(path) = &cs.statics {
-                let key = "observe.correlation.statics";
-                let st = crate::observe::first_cumulant::StaticSpectra::read(
-                    path,
-                    &scene,
-                    &ms,
-                    &scene.file,
-                    key,
-                )?;
-                let an = st.anomalous;
-                let range = match (
-                    cs.z_q_min.or(an.map(|a| a.q_min)),
-                    cs.z_q_max.or(an.map(|a| a.q_max)),
-                ) {
-                    (Some(a), Some(b)) if a < b => (a, b),
-                    (Some(a), Some(b)) => {
-                        return Err(Error::input(format!(
-                            "{}: observe.correlation.z_q_max = {b:e} must be > z_q_min = {a:e} (one of them from the statics file's /anomalous fit)",
-                            scene.file
-                        )));
-                    }
-                    _ => {
-                        return Err(Error::input(format!(
-                            "{}: {key} = {path:?} has no /anomalous fit: give observe.correlation.z_q_min and z_q_max (the |q| range of the dynamic-exponent fit)",
-                            scene.file
-                        )));
-                    }
-                };
-                let ch = st.channel(0, 1.0, &ms, &kinetics, kt);
+            use crate::observe::correlation::Scaling;
+            let statics = match &cs.statics {
+                Some(path) => {
+                    let key = "observe.correlation.statics";
+                    let st = crate::observe::first_cumulant::StaticSpectra::read(
+                        path,
+                        &scene,
+                        &ms,
+                        &scene.file,
+                        key,
+                    )?;
+                    let an = st.anomalous;
+                    let range = match (
+                        cs.z_q_min.or(an.map(|a| a.q_min)),
+                        cs.z_q_max.or(an.map(|a| a.q_max)),
+                    ) {
+                        (Some(a), Some(b)) if a < b => (a, b),
+                        (Some(a), Some(b)) => {
+                            return Err(Error::input(format!(
+                                "{}: observe.correlation.z_q_max = {b:e} must be > z_q_min = {a:e} (one of them from the statics file's /anomalous fit)",
+                                scene.file
+                            )));
+                        }
+                        _ => {
+                            return Err(Error::input(format!(
+                                "{}: {key} = {path:?} has no /anomalous fit: give observe.correlation.z_q_min and z_q_max (the |q| range of the dynamic-exponent fit)",
+                                scene.file
+                            )));
+                        }
+                    };
+                    Some((st, range))
+                }
+                None => None,
+            };
+            let y = crate::model::frey_nelson::mobility_exponent(&kinetics);
+            let eta = |st: &crate::observe::first_cumulant::StaticSpectra| {
+                st.anomalous.map(|a| (a.eta, a.eta_err))
+            };
+            let height = statics
+                .as_ref()
+                .map(|(st, _)| st.channel(0, 1.0, &ms, &kinetics, kt));
+            if let (Some((st, range)), Some(ch)) = (&statics, &height) {
                 spec.set_prediction(
                     &ms,
                     &ch.s,
                     &ch.gamma,
+                    &ch.gamma,
                     n_obs,
                     st.origin.clone(),
-                    range,
-                    an.map(|a| (a.eta, a.eta_err)),
-                    crate::model::frey_nelson::mobility_exponent(&kinetics),
+                    *range,
+                    Scaling::Height { eta: eta(st) },
+                    y,
                 );
             }
             observers.push(Box::new(spec));
+            // The phonons' own correlations (tethered, observe.correlation.phonons).
+            let phonons = [
+                (1usize, "correlation/phonon_L"),
+                (2, "correlation/phonon_T"),
+            ];
+            for (comp, section) in phonons.into_iter().filter(|_| cs.phonons) {
+                let doc = format!(
+                    "<{u}_q(t) {u}_q*(0)>/A; harmonic theory kT/E e^(-Lambda E t) with the phonon's own mobility",
+                    u = m.components()[comp]
+                );
+                let channel = crate::model::Channel {
+                    doc,
+                    ..crate::model::Channel::single("C", comp)
+                };
+                let mut spec = CorrelationSpec::new(
+                    vec![channel],
+                    None,
+                    m.components()[comp],
+                    cs.every,
+                    cs.max_lag as usize,
+                    dt,
+                    Binning::new(&ms, cs.bins),
+                    &ms,
+                    th,
+                    |k: usize| m.rates_theory(comp, ms.q[k], &kinetics)[0],
+                    &factor_for(cs.every),
+                    n_obs,
+                    bins_doc(cs.bins, &ms),
+                );
+                spec.section = section;
+                if let (Some((st, range)), Some(h)) = (&statics, &height) {
+                    let ch = st.channel(comp, 1.0, &ms, &kinetics, kt);
+                    spec.set_prediction(
+                        &ms,
+                        &ch.s,
+                        &ch.gamma,
+                        &h.gamma,
+                        n_obs,
+                        st.origin.clone(),
+                        *range,
+                        Scaling::InPlane {
+                            spectrum: st.power_law(comp, *range),
+                            eta: eta(st),
+                        },
+                        y,
+                    );
+                }
+                observers.push(Box::new(spec));
+            }
         }
         if let Some(md) = &scene.observe.msd {
             let n_obs = scene.run.steps / md.every;

@@ -247,6 +247,10 @@ pub struct CorrelationSpec {
     /// (None: the statics file's /anomalous/q_min, q_max).
     pub z_q_min: Option<f64>,
     pub z_q_max: Option<f64>,
+    /// Tethered: the phonons' own correlations too (`/correlation/phonon_L`,
+    /// `/correlation/phonon_T`), with their rates and, with `statics`, their
+    /// dynamic exponent.
+    pub phonons: bool,
 }
 
 /// Height mean-square displacement of a membrane point.
@@ -463,6 +467,7 @@ const SCHEMA: &[&str] = &[
     "observe.correlation.statics",
     "observe.correlation.z_q_min",
     "observe.correlation.z_q_max",
+    "observe.correlation.phonons",
     "observe.flicker.every",
     "observe.flicker.segment",
     "observe.flicker.fit_omega_min",
@@ -1354,6 +1359,14 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
                 &format!("> observe.correlation.z_q_min = {a:e}"),
             ));
         }
+        let phonons = r.bool("observe.correlation.phonons", false)?;
+        if phonons && model != ModelKind::Tethered {
+            return Err(Error::input(format!(
+                "{}: observe.correlation.phonons is only used by membrane.model = \"tethered\" (this scene's model is \"{}\"; it has no phonons)",
+                r.at("observe.correlation.phonons"),
+                model.name()
+            )));
+        }
         Some(CorrelationSpec {
             every,
             max_lag,
@@ -1362,6 +1375,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             statics,
             z_q_min,
             z_q_max,
+            phonons,
         })
     } else {
         None
@@ -2340,6 +2354,9 @@ pub fn resolved_toml(s: &Scene) -> String {
         }
         if let Some(f) = &c.statics {
             out += &format!("statics = {f:?}\n");
+        }
+        if c.phonons {
+            out += "phonons = true\n";
         }
         if let Some(v) = c.z_q_min {
             out += &format!("z_q_min = {v:e}\n");

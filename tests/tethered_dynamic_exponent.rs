@@ -2,7 +2,8 @@
 //! (`observe.correlation.statics`, docs/tethered.md, "Dynamic exponent"): the
 //! per-bin relaxation rates of C(q,t) fitted over the first-cumulant windows of an
 //! independent statics run, rate ~ q^z, in the harmonic limit (kT = 1e-4), where
-//! z = 3 (Zimm) and 4 (Rouse) exactly and every bin's rate is Lambda kT/S.
+//! z = 3 (Zimm) and 4 (Rouse) exactly and every bin's rate is Lambda kT/S; the
+//! phonons' (`observe.correlation.phonons`) likewise with z = 1 and 2.
 
 use crate::common::*;
 use flicker::observe::Section;
@@ -107,6 +108,87 @@ fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
             // Viscosity 20 % high: every Zimm rate 1/1.2 of the prediction.
             let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, 1.0 / 1.2));
             assert_inconsistent(&zs, "Zimm rates against a viscosity 20 % high");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Phonon dynamics (`observe.correlation.phonons`): lags of 0.2 up to t = 12,
+/// the phonons' first-cumulant windows (Gamma_1 t <= 2) fit from |q| ~ 0.55 up.
+fn phonon_dynamics(kinetics: &str, statics: &str) -> String {
+    format!(
+        "{SHEET}[dynamics]\n{kinetics}\nintegrator = \"etd2\"\ndt = 0.1\n\n[run]\nsteps = 12000\nequilibration = 2000\nreplicas = 8\nseed = 33\n\n[observe.correlation]\nevery = 2\nmax_lag = 60\nstatics = {statics:?}\nz_q_min = 0.39\nz_q_max = 1.6\nphonons = true\n"
+    )
+}
+
+/// The phonons' dynamic exponent in the harmonic limit: z = 2 - y (Zimm 1,
+/// Rouse 2) for u_L and u_T, with Lambda_L = 1/(4 eta q), Lambda_T = 1/(2 eta q)
+/// (Zimm) and the Rouse run's `friction_inplane = 2` (half the height's mobility).
+/// Pass: z within 4 errors of the prediction's, the prediction's within 0.05 of
+/// 2 - y, every fitted bin's rate chi-square consistent with Lambda kT/S, and the
+/// statics spectrum's w (S_u ~ q^-(2+w)) zero within 4 errors. Must fail, and do:
+/// z against the other kinetics' value, the Zimm u_T rates against the
+/// longitudinal mobility 1/(4 eta q), the Rouse rates against the height's friction.
+#[test]
+fn harmonic_phonon_exponent_is_one_for_zimm_and_two_for_rouse() {
+    let dir = std::env::temp_dir().join(format!("flicker-tdynzu-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let st = run_statics(&dir, &statics());
+    let st = st.to_str().unwrap();
+    for (kin, expect, other) in [
+        ("kinetics = \"zimm\"\nviscosity = 1.0", 1.0, 2.0),
+        (
+            "kinetics = \"rouse\"\nfriction = 1.0\nfriction_inplane = 2.0",
+            2.0,
+            1.0,
+        ),
+    ] {
+        let secs = run(&phonon_dynamics(kin, st), &[]);
+        for field in ["phonon_L", "phonon_T"] {
+            let s = section(&secs, &format!("correlation/{field}"));
+            let (z, ze, zp) = exponents(s);
+            let (w, we) = (one(data(s, "w_statics")), one(data(s, "w_statics_err")));
+            eprintln!(
+                "{kin:?} {field}: z = {z:.4} +- {ze:.4}, prediction {zp:.4}, closed form {expect}; chi^2 {:.1}; w = {w:.4} +- {we:.4}",
+                one(data(s, "dynamic_exponent_chi2"))
+            );
+            assert!((zp - expect).abs() < 0.05, "{field}: prediction z = {zp}");
+            assert!(
+                ((z - zp) / ze).abs() < 4.0,
+                "{field}: z = {z} +- {ze} against {zp}"
+            );
+            assert!(
+                ((z - other) / ze).abs() > 4.0,
+                "must fail: {field} z = {z} +- {ze} not distinguished from {other}"
+            );
+            assert!((w / we).abs() < 4.0, "{field}: harmonic w = {w} +- {we}");
+            let (lo, hi) = (
+                one(data(s, "dynamic_exponent_q_min")),
+                one(data(s, "dynamic_exponent_q_max")),
+            );
+            let (q, rate, err, pred) = (
+                data(s, "q"),
+                data(s, "rate"),
+                data(s, "rate_err"),
+                data(s, "rate_prediction"),
+            );
+            let used: Vec<usize> = (0..q.len())
+                .filter(|&b| q[b] >= lo && q[b] <= hi && rate[b].is_finite())
+                .collect();
+            let pick = |v: &[f64], k: f64| -> Vec<f64> { used.iter().map(|&b| k * v[b]).collect() };
+            let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, 1.0));
+            assert_consistent(&zs, &format!("{kin:?} {field}: rates against Lambda kT/S"));
+            let wrong = match (expect == 1.0, field) {
+                // Zimm u_T with the longitudinal 1/(4 eta q): half the rate.
+                (true, "phonon_T") => Some((0.5, "Zimm u_T rates with 1/(4 eta q)")),
+                // Rouse phonons with the height's friction 1: twice the rate.
+                (false, _) => Some((2.0, "Rouse phonon rates with the height's friction")),
+                _ => None,
+            };
+            if let Some((k, what)) = wrong {
+                let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, k));
+                assert_inconsistent(&zs, what);
+            }
         }
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -5,7 +5,7 @@
 
 use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, bin_factors, block_len_for,
-    fit_rate, rows_to_show, z_stats,
+    fit_rate, rows_to_show, weighted_line, z_stats,
 };
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
@@ -13,11 +13,14 @@ use crate::grid::{Binning, ModeSet};
 use crate::integrate::Fields;
 use crate::model::Channel;
 use crate::model::frey_nelson::ETA_B_SCSA;
+use crate::observe::first_cumulant::PowerLaw;
 use num_complex::Complex64;
 
 pub struct CorrelationSpec {
-    /// Measured channels; the first is the height's own correlation (`C`), which
-    /// sets the fit window and the rate.
+    /// HDF5 group: "correlation" (the height), "correlation/phonon_L", ...
+    pub section: &'static str,
+    /// Measured channels; the first is the component's own correlation (`C`),
+    /// which sets the fit window and the rate.
     pub channels: Vec<Channel>,
     pub component_name: String,
     pub every: u64,
@@ -62,10 +65,24 @@ pub struct Prediction {
     /// fraction of its decay.
     full: Vec<bool>,
     z_range: (f64, f64),
-    /// The statics run's eta_b and its error.
-    eta: Option<(f64, f64)>,
+    scaling: Scaling,
     /// Mobility exponent y of Lambda ~ q^-y (1 Zimm, 0 Rouse), if the kinetics has one.
     y: Option<f64>,
+}
+
+/// What the dynamic exponent z says about S(k,t) of the infinite sheet
+/// (docs/tethered.md, "Dynamic exponent").
+pub enum Scaling {
+    /// Along the normal: alpha = (2 - eta_b)/z, with the statics run's eta_b
+    /// and its error; Frey–Nelson's z = 4 - eta_b - y.
+    Height { eta: Option<(f64, f64)> },
+    /// In the plane: beta = w/z with S_u ~ q^-(2+w) fitted to the statics run's
+    /// phonon spectrum over the z range; Frey–Nelson's z = 2 + w - y, and their
+    /// w = 2 - 2 eta_b (Ward identity) from the statics run's eta_b.
+    InPlane {
+        spectrum: Option<PowerLaw>,
+        eta: Option<(f64, f64)>,
+    },
 }
 
 /// The fit window of a correlation row: lags while C(t)/C(0) >= e^-2; 0 (an
@@ -80,26 +97,12 @@ fn fit_window(row: &[f64]) -> usize {
         .max(1)
 }
 
-/// Weighted least-squares slope of y on x with errors sy:
-/// (slope, its error, chi^2, degrees of freedom).
-fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize) {
-    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for &(x, y, e) in pts {
-        let w = 1.0 / (e * e);
-        sw += w;
-        sx += w * x;
-        sy += w * y;
-        sxx += w * x * x;
-        sxy += w * x * y;
-    }
-    let d = sw * sxx - sx * sx;
-    let b = (sw * sxy - sx * sy) / d;
-    let a = (sxx * sy - sx * sxy) / d;
-    let chi2 = pts
-        .iter()
-        .map(|&(x, y, e)| ((y - a - b * x) / e).powi(2))
-        .sum();
-    (b, (sw / d).sqrt(), chi2, pts.len().saturating_sub(2))
+/// a/b and its error from those of a and b (independent).
+fn ratio_with_error((a, ea): (f64, f64), (b, eb): (f64, f64)) -> (f64, f64) {
+    (
+        a / b,
+        ((ea / b).powi(2) + (a * eb / (b * b)).powi(2)).sqrt(),
+    )
 }
 
 /// Both eigen-rates of a 2x2 block from M(l) = C(l) C(0)^-1, whose eigenvalues are
@@ -276,6 +279,7 @@ impl CorrelationSpec {
         comps.sort_unstable();
         comps.dedup();
         CorrelationSpec {
+            section: "correlation",
             channels,
             component_name: component_name.into(),
             every,
@@ -301,16 +305,19 @@ impl CorrelationSpec {
     /// (S(q) of the statics run and Lambda kT/S). The fit windows become the
     /// prediction's, `rate_theory` (the harmonic fit) is refitted over them, and
     /// the dynamic exponent is fitted over the bins with z_range.0 <= q <= z_range.1.
+    /// Blocks span 20 times 1/`block_gamma`: the height's Gamma_1 for every field,
+    /// since the phonons follow the slow height modes through the nonlinear strain.
     #[allow(clippy::too_many_arguments)]
     pub fn set_prediction(
         &mut self,
         ms: &ModeSet,
         s: &[f64],
         gamma: &[f64],
+        block_gamma: &[f64],
         n_obs: u64,
         source: String,
         z_range: (f64, f64),
-        eta: Option<(f64, f64)>,
+        scaling: Scaling,
         y: Option<f64>,
     ) {
         let (nb, nl) = (self.bins.len(), self.lags());
@@ -348,10 +355,11 @@ impl CorrelationSpec {
                 self.rate_theory[b] = fit_rate(h, self.dt_lag, self.window[b]);
             }
         }
-        // Blocks of 20 first-cumulant times of |x_q|^2 (the true decay is slower,
-        // Jensen, so the harmonic blocks would be far longer than needed).
+        // Blocks of 20 first-cumulant times of |x_q|^2 of `block_gamma` (the true
+        // decay is slower, Jensen, so the harmonic blocks would be far longer
+        // than needed).
         let samples = n_obs.saturating_sub(self.max_lag as u64);
-        let f2 = bin_factors(&self.bins, &|m| (-2.0 * gamma[m] * self.dt_lag).exp());
+        let f2 = bin_factors(&self.bins, &|m| (-2.0 * block_gamma[m] * self.dt_lag).exp());
         self.block_len = f2
             .iter()
             .map(|&f| block_len_for(f, samples, 256).max((4 * nl as u64).min(samples.max(1))))
@@ -367,7 +375,7 @@ impl CorrelationSpec {
             rate,
             full,
             z_range,
-            eta,
+            scaling,
             y,
         });
     }
@@ -464,33 +472,84 @@ impl CorrelationSpec {
                 String::new()
             }
         );
-        if let Some((eta, eta_err)) = p.eta {
-            // MSD ~ t^((2 - eta)/z) for any scaling function of C(q,t)/S = f(q^z t).
-            let alpha = (2.0 - eta) / zd;
-            let alpha_err =
-                ((eta_err / zd).powi(2) + ((2.0 - eta) * ze / (zd * zd)).powi(2)).sqrt();
-            sec.datasets.push(("alpha_scaling".into(), scalar(alpha)));
-            sec.datasets
-                .push(("alpha_scaling_err".into(), scalar(alpha_err)));
-            text += &format!(
-                "  scaling exponent of S(k,t) in the infinite sheet, alpha = (2 - eta_b)/z = {alpha:.4} +- {alpha_err:.4} (eta_b = {eta:.4} +- {eta_err:.4} from the statics run)\n"
-            );
-            if let Some(y) = p.y {
-                let z_fn = |e: f64| 4.0 - e - y;
-                let fn_here = (2.0 - eta) / z_fn(eta);
-                let fn_scsa = (2.0 - ETA_B_SCSA) / z_fn(ETA_B_SCSA);
-                sec.datasets.push((
-                    "alpha_frey_nelson".into(),
-                    Data::F64(vec![fn_here, fn_scsa]),
-                ));
-                sec.datasets
-                    .push(("dynamic_exponent_frey_nelson".into(), scalar(z_fn(eta))));
-                text += &format!(
-                    "  Frey–Nelson: z = 4 - eta_b - y = {:.4} (y = {y}), alpha = (2 - eta_b)/z = {fn_here:.4} at this eta_b (z-score {:.2}), {fn_scsa:.4} at eta_b = {ETA_B_SCSA} (z-score {:.2})\n",
-                    z_fn(eta),
-                    (alpha - fn_here) / alpha_err,
-                    (alpha - fn_scsa) / alpha_err
-                );
+        match &p.scaling {
+            Scaling::Height { eta } => {
+                if let Some((eta, eta_err)) = *eta {
+                    // MSD ~ t^((2 - eta)/z) for any scaling function of C(q,t)/S = f(q^z t).
+                    let (alpha, alpha_err) = ratio_with_error((2.0 - eta, eta_err), (zd, ze));
+                    sec.datasets.push(("alpha_scaling".into(), scalar(alpha)));
+                    sec.datasets
+                        .push(("alpha_scaling_err".into(), scalar(alpha_err)));
+                    text += &format!(
+                        "  scaling exponent of S(k,t) in the infinite sheet, alpha = (2 - eta_b)/z = {alpha:.4} +- {alpha_err:.4} (eta_b = {eta:.4} +- {eta_err:.4} from the statics run)\n"
+                    );
+                    if let Some(y) = p.y {
+                        let z_fn = |e: f64| 4.0 - e - y;
+                        let fn_here = (2.0 - eta) / z_fn(eta);
+                        let fn_scsa = (2.0 - ETA_B_SCSA) / z_fn(ETA_B_SCSA);
+                        sec.datasets.push((
+                            "alpha_frey_nelson".into(),
+                            Data::F64(vec![fn_here, fn_scsa]),
+                        ));
+                        sec.datasets
+                            .push(("dynamic_exponent_frey_nelson".into(), scalar(z_fn(eta))));
+                        text += &format!(
+                            "  Frey–Nelson: z = 4 - eta_b - y = {:.4} (y = {y}), alpha = (2 - eta_b)/z = {fn_here:.4} at this eta_b (z-score {:.2}), {fn_scsa:.4} at eta_b = {ETA_B_SCSA} (z-score {:.2})\n",
+                            z_fn(eta),
+                            (alpha - fn_here) / alpha_err,
+                            (alpha - fn_scsa) / alpha_err
+                        );
+                    }
+                }
+            }
+            Scaling::InPlane { spectrum, eta } => {
+                let z_fn = |w: f64, y: f64| 2.0 + w - y;
+                let mut fn_betas = Vec::new();
+                if let Some(sp) = spectrum {
+                    // S_u ~ q^-(2+w): the displacement grows as t^(w/z).
+                    let (w, w_err) = (-sp.slope - 2.0, sp.err);
+                    let (beta, beta_err) = ratio_with_error((w, w_err), (zd, ze));
+                    sec.datasets.push(("w_statics".into(), scalar(w)));
+                    sec.datasets.push(("w_statics_err".into(), scalar(w_err)));
+                    sec.datasets.push(("beta_scaling".into(), scalar(beta)));
+                    sec.datasets
+                        .push(("beta_scaling_err".into(), scalar(beta_err)));
+                    text += &format!(
+                        "  in-plane exponent of S(k,t) in the infinite sheet, beta = w/z = {beta:.4} +- {beta_err:.4} (w = {w:.4} +- {w_err:.4} from the statics run's spectrum of this field, S ~ q^-(2+w) over {} bins, chi^2 = {:.1})\n",
+                        sp.bins, sp.chi2
+                    );
+                    if let Some(y) = p.y {
+                        sec.datasets
+                            .push(("dynamic_exponent_frey_nelson".into(), scalar(z_fn(w, y))));
+                        let b = w / z_fn(w, y);
+                        fn_betas.push(b);
+                        text += &format!(
+                            "  Frey–Nelson at this w: z = 2 + w - y = {:.4} (y = {y}), beta = w/z = {b:.4} (z-score {:.2})\n",
+                            z_fn(w, y),
+                            (beta - b) / beta_err
+                        );
+                    }
+                }
+                if let Some((eta, eta_err)) = *eta {
+                    let w = 2.0 - 2.0 * eta;
+                    sec.datasets.push(("w_ward".into(), scalar(w)));
+                    sec.datasets
+                        .push(("w_ward_err".into(), scalar(2.0 * eta_err)));
+                    if let Some(y) = p.y {
+                        let w_scsa = 2.0 - 2.0 * ETA_B_SCSA;
+                        let (b, b_scsa) = (w / z_fn(w, y), w_scsa / z_fn(w_scsa, y));
+                        fn_betas.extend([b, b_scsa]);
+                        text += &format!(
+                            "  Frey–Nelson with the Ward identity w = 2 - 2 eta_b = {w:.4} +- {:.4}: z = {:.4}, beta = {b:.4}; at eta_b = {ETA_B_SCSA}: beta = {b_scsa:.4}\n",
+                            2.0 * eta_err,
+                            z_fn(w, y)
+                        );
+                    }
+                }
+                if !fn_betas.is_empty() {
+                    sec.datasets
+                        .push(("beta_frey_nelson".into(), Data::F64(fn_betas)));
+                }
             }
         }
         text
@@ -588,7 +647,7 @@ impl Accumulator for CorrelationAcc<'_> {
 
 impl ObserverSpec for CorrelationSpec {
     fn name(&self) -> &'static str {
-        "correlation"
+        self.section
     }
     fn every(&self) -> u64 {
         self.every
@@ -824,7 +883,7 @@ impl ObserverSpec for CorrelationSpec {
     }
     fn theory(&self) -> Section {
         let nl = self.lags();
-        let mut sec = Section::new("correlation");
+        let mut sec = Section::new(self.section);
         sec.datasets.push((
             "t".into(),
             Data::F64((0..nl).map(|l| l as f64 * self.dt_lag).collect()),
@@ -884,13 +943,14 @@ impl ObserverSpec for CorrelationSpec {
     }
     fn describe(&self) -> String {
         format!(
-            "correlation of {} ({}): every {} steps, lags 0..{} ({:.4e} apart), {} ({} bins, {} resolved, {} modes tracked), block lengths {} to {} time origins",
+            "correlation of {} ({} in /{}): every {} steps, lags 0..{} ({:.4e} apart), {} ({} bins, {} resolved, {} modes tracked), block lengths {} to {} time origins",
             self.component_name,
             self.channels
                 .iter()
                 .map(|c| c.name.as_str())
                 .collect::<Vec<_>>()
                 .join(", "),
+            self.section,
             self.every,
             self.max_lag,
             self.dt_lag,

@@ -22,6 +22,8 @@ pub struct StaticSpectra {
     /// Integrator and seed of the statics run, for the summary.
     pub origin: String,
     bin_of: Vec<u32>,
+    /// |q| of each bin.
+    q: Vec<f64>,
     /// h, u_L, u_T: mean and error per bin.
     s: [Vec<f64>; 3],
     err: [Vec<f64>; 3],
@@ -36,6 +38,15 @@ pub struct AnomalousFit {
     pub eta_err: f64,
     pub q_min: f64,
     pub q_max: f64,
+}
+
+/// S ~ q^slope fitted to a statics spectrum.
+#[derive(Clone, Copy, Debug)]
+pub struct PowerLaw {
+    pub slope: f64,
+    pub err: f64,
+    pub chi2: f64,
+    pub bins: usize,
 }
 
 /// One field direction's prediction: per packed mode S and Gamma, and the bin.
@@ -148,9 +159,38 @@ impl StaticSpectra {
             file: path.to_string(),
             origin,
             bin_of: bins.bin_of,
+            q,
             s,
             err,
             anomalous,
+        })
+    }
+
+    /// Power law S_c ~ q^slope over the bins with lo <= |q| <= hi: weighted
+    /// least squares of ln S on ln q with the bins' errors (different modes, so
+    /// independent), the error scaled by sqrt(chi^2/dof) when that exceeds 1.
+    /// None with fewer than 3 bins.
+    pub fn power_law(&self, c: usize, (lo, hi): (f64, f64)) -> Option<PowerLaw> {
+        let pts: Vec<(f64, f64, f64)> = (0..self.q.len())
+            .filter(|&b| self.q[b] >= lo && self.q[b] <= hi && self.s[c][b] > 0.0)
+            .map(|b| {
+                (
+                    self.q[b].ln(),
+                    self.s[c][b].ln(),
+                    self.err[c][b] / self.s[c][b],
+                )
+            })
+            .collect();
+        if pts.len() < 3 || pts.iter().any(|p| !(p.2 > 0.0)) {
+            return None;
+        }
+        let (slope, err, chi2, dof) = super::weighted_line(&pts);
+        let birge = (chi2 / dof.max(1) as f64).max(1.0).sqrt();
+        Some(PowerLaw {
+            slope,
+            err: err * birge,
+            chi2,
+            bins: pts.len(),
         })
     }
 
@@ -282,6 +322,7 @@ mod tests {
             file: String::new(),
             origin: String::new(),
             bin_of: bins.bin_of.clone(),
+            q: bins.q.clone(),
             s: [s.clone(), s.clone(), s],
             err: [err.clone(), err.clone(), err],
             anomalous: None,
@@ -301,5 +342,37 @@ mod tests {
         for (a, b) in msd.iter().zip(&want) {
             assert!((a - b).abs() <= 1e-12 * b.abs().max(1e-300), "{a} vs {b}");
         }
+    }
+
+    /// An exact power law with 1 % errors: the fitted slope is the exponent,
+    /// chi^2 = 0, and the error is the weighted fit's.
+    #[test]
+    fn power_law_recovers_the_exponent_of_an_exact_spectrum() {
+        let ms = ModeSet::new(16, 16.0);
+        let bins = Binning::new(&ms, Bins::Distinct);
+        let law = |p: f64| -> Vec<f64> {
+            bins.q
+                .iter()
+                .map(|&q| if q > 0.0 { q.powf(p) } else { 0.0 })
+                .collect()
+        };
+        let (h, u) = (law(-4.0), law(-2.36));
+        let err = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| 0.01 * x).collect() };
+        let spectra = StaticSpectra {
+            file: String::new(),
+            origin: String::new(),
+            bin_of: bins.bin_of.clone(),
+            q: bins.q.clone(),
+            err: [err(&h), err(&u), err(&u)],
+            s: [h, u.clone(), u],
+            anomalous: None,
+        };
+        let fit = spectra.power_law(1, (0.3, 1.0)).unwrap();
+        assert!((fit.slope + 2.36).abs() < 1e-10, "{fit:?}");
+        assert!(fit.chi2 < 1e-12 && fit.bins >= 3 && fit.err > 0.0 && fit.err < 0.1);
+        let h = spectra.power_law(0, (0.3, 1.0)).unwrap();
+        assert!((h.slope + 4.0).abs() < 1e-10);
+        // Fewer than 3 bins: no fit.
+        assert!(spectra.power_law(0, (0.3, 0.4)).is_none());
     }
 }

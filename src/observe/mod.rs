@@ -168,6 +168,28 @@ pub fn bin_factors(bins: &crate::grid::Binning, factor_of_mode: &dyn Fn(usize) -
         .collect()
 }
 
+/// Weighted least-squares slope of y on x with errors sy:
+/// (slope, its error, chi^2, degrees of freedom).
+pub fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize) {
+    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for &(x, y, e) in pts {
+        let w = 1.0 / (e * e);
+        sw += w;
+        sx += w * x;
+        sy += w * y;
+        sxx += w * x * x;
+        sxy += w * x * y;
+    }
+    let d = sw * sxx - sx * sx;
+    let b = (sw * sxy - sx * sy) / d;
+    let a = (sxx * sy - sx * sxy) / d;
+    let chi2 = pts
+        .iter()
+        .map(|&(x, y, e)| ((y - a - b * x) / e).powi(2))
+        .sum();
+    (b, (sw / d).sqrt(), chi2, pts.len().saturating_sub(2))
+}
+
 /// Numbers all of one observer's stored blocks may hold (about 128 MiB).
 pub const BLOCK_BUDGET: usize = 16 << 20;
 
