@@ -334,6 +334,11 @@ impl Plan {
                 integ.step_factor(slow[m]).powf(every as f64)
             }
         };
+        // Lambda(q) of a one-component block (tethered: h, u_L, u_T), as evolved.
+        let mobility_of = |b: usize| {
+            let (m, kin) = (model.as_ref(), &kinetics);
+            move |q: f64| m.mobility(b, q, 0.0, kin).get(0, 0)
+        };
         let c = 0usize; // the height: every model's first component
         let cname = model.components()[c];
         let mut observers: Vec<Box<dyn ObserverSpec>> = Vec::new();
@@ -514,7 +519,7 @@ impl Plan {
             };
             let height = statics
                 .as_ref()
-                .map(|(st, _)| st.channel(0, 1.0, &ms, &kinetics, kt));
+                .map(|(st, _)| st.channel(0, 1.0, &ms, &mobility_of(0), kt));
             if let (Some((st, range)), Some(ch)) = (&statics, &height) {
                 spec.set_prediction(
                     &ms,
@@ -560,7 +565,7 @@ impl Plan {
                 );
                 spec.section = section;
                 if let (Some((st, range)), Some(h)) = (&statics, &height) {
-                    let ch = st.channel(comp, 1.0, &ms, &kinetics, kt);
+                    let ch = st.channel(comp, 1.0, &ms, &mobility_of(comp), kt);
                     spec.set_prediction(
                         &ms,
                         &ch.s,
@@ -671,7 +676,7 @@ impl Plan {
                 if let Some(st) = &statics {
                     let chans: Vec<_> = comps
                         .iter()
-                        .map(|&(c, w)| st.channel(c, w, &ms, &kinetics, kt))
+                        .map(|&(c, w)| st.channel(c, w, &ms, &mobility_of(c), kt))
                         .collect();
                     let (msd, pert) = crate::observe::first_cumulant::msd_and_perturbations(
                         &ms,

@@ -13,7 +13,6 @@
 use crate::error::{Error, Result};
 use crate::grid::{Binning, ModeSet};
 use crate::io::h5::Reader;
-use crate::kinetics::{Direction, Kinetics};
 use crate::scene::{self, Bins, Scene};
 
 /// The statics run's spectra per distinct |q| of this scene's grid.
@@ -195,25 +194,22 @@ impl StaticSpectra {
     }
 
     /// The prediction of field component `c` (0 = h, 1 = u_L, 2 = u_T) with
-    /// weight `weight` in the displacement along k.
+    /// weight `weight` in the displacement along k; `mobility(q)` is that
+    /// component's Lambda(q) as the model evolves it (Zimm's 1/(4 eta q) or
+    /// 1/(2 eta q), `dynamics.friction_inplane` for the phonons).
     pub fn channel(
         &self,
         c: usize,
         weight: f64,
         ms: &ModeSet,
-        kinetics: &Kinetics,
+        mobility: &dyn Fn(f64) -> f64,
         kt: f64,
     ) -> Channel {
-        let dir = [
-            Direction::Normal,
-            Direction::Longitudinal,
-            Direction::Transverse,
-        ][c];
         let (mut s, mut gamma, mut lkt) = (Vec::new(), Vec::new(), Vec::new());
         for m in 0..ms.len() {
             let b = self.bin_of[m] as usize;
             if ms.q[m] > 0.0 {
-                let l = kinetics.mobility(dir, ms.q[m]) * kt;
+                let l = mobility(ms.q[m]) * kt;
                 s.push(self.s[c][b]);
                 gamma.push(l / self.s[c][b]);
                 lkt.push(l);
@@ -297,6 +293,7 @@ pub fn msd_and_perturbations(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinetics::{Direction, Kinetics};
 
     /// With the harmonic spectrum S = kT/E the prediction is the exact harmonic
     /// finite-box MSD (a single mode's OU correlation is S e^{-Lambda E t}).
@@ -327,7 +324,7 @@ mod tests {
             err: [err.clone(), err.clone(), err],
             anomalous: None,
         };
-        let ch = spectra.channel(0, 1.0, &ms, &kin, kt);
+        let ch = spectra.channel(0, 1.0, &ms, &|q| kin.mobility(Direction::Normal, q), kt);
         let (msd, pert) = msd_and_perturbations(&ms, &[ch], 20, 0.3);
         assert!(pert.is_empty());
         let corr = |m: usize, t: f64| {
