@@ -536,6 +536,16 @@ const CASES: &[(&str, &str, &str)] = &[
         "correlation_statics_on_helfrich.toml:24:",
     ),
     (
+        "correlation_phonons_on_helfrich.toml",
+        "observe.correlation.phonons is only used by membrane.model = \"tethered\"",
+        "correlation_phonons_on_helfrich.toml:24:",
+    ),
+    (
+        "correlation_phonons_not_bool.toml",
+        "observe.correlation.phonons = \"yes\": must be true or false",
+        "correlation_phonons_not_bool.toml:25:",
+    ),
+    (
         "correlation_z_q_min_without_statics.toml",
         "observe.correlation.z_q_min = 0.5: must be used only with observe.correlation.statics",
         "correlation_z_q_min_without_statics.toml:25:",

@@ -54,6 +54,26 @@ fn exponents(s: &Section) -> (f64, f64, f64) {
     )
 }
 
+/// z-scores of the rates of the bins the exponent fit used against `k` times
+/// their first-cumulant rates Lambda kT/S.
+fn rates_against_prediction(s: &Section, k: f64) -> Vec<f64> {
+    let (lo, hi) = (
+        one(data(s, "dynamic_exponent_q_min")),
+        one(data(s, "dynamic_exponent_q_max")),
+    );
+    let (q, rate, err, pred) = (
+        data(s, "q"),
+        data(s, "rate"),
+        data(s, "rate_err"),
+        data(s, "rate_prediction"),
+    );
+    let used: Vec<usize> = (0..q.len())
+        .filter(|&b| q[b] >= lo && q[b] <= hi && rate[b].is_finite())
+        .collect();
+    let pick = |v: &[f64], k: f64| -> Vec<f64> { used.iter().map(|&b| k * v[b]).collect() };
+    zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, k))
+}
+
 /// Pass: for each kinetics the fitted z equals the prediction's within 4 errors,
 /// and each bin's rate its first-cumulant rate (chi-square of the z-scores over the
 /// fitted bins). Must fail, and do: each run's z against the other kinetics' value
@@ -92,21 +112,11 @@ fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
             ((z - other) / ze).abs() > 4.0,
             "must fail: z = {z} +- {ze} not distinguished from {other}"
         );
-        let (q, rate, err, pred) = (
-            data(s, "q"),
-            data(s, "rate"),
-            data(s, "rate_err"),
-            data(s, "rate_prediction"),
-        );
-        let used: Vec<usize> = (0..q.len())
-            .filter(|&b| q[b] >= lo && q[b] <= hi && rate[b].is_finite())
-            .collect();
-        let pick = |v: &[f64], k: f64| -> Vec<f64> { used.iter().map(|&b| k * v[b]).collect() };
-        let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, 1.0));
+        let zs = rates_against_prediction(s, 1.0);
         assert_consistent(&zs, &format!("{kin:?}: rates against Lambda kT/S"));
         if expect == 3.0 {
             // Viscosity 20 % high: every Zimm rate 1/1.2 of the prediction.
-            let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, 1.0 / 1.2));
+            let zs = rates_against_prediction(s, 1.0 / 1.2);
             assert_inconsistent(&zs, "Zimm rates against a viscosity 20 % high");
         }
     }
@@ -162,21 +172,7 @@ fn harmonic_phonon_exponent_is_one_for_zimm_and_two_for_rouse() {
                 "must fail: {field} z = {z} +- {ze} not distinguished from {other}"
             );
             assert!((w / we).abs() < 4.0, "{field}: harmonic w = {w} +- {we}");
-            let (lo, hi) = (
-                one(data(s, "dynamic_exponent_q_min")),
-                one(data(s, "dynamic_exponent_q_max")),
-            );
-            let (q, rate, err, pred) = (
-                data(s, "q"),
-                data(s, "rate"),
-                data(s, "rate_err"),
-                data(s, "rate_prediction"),
-            );
-            let used: Vec<usize> = (0..q.len())
-                .filter(|&b| q[b] >= lo && q[b] <= hi && rate[b].is_finite())
-                .collect();
-            let pick = |v: &[f64], k: f64| -> Vec<f64> { used.iter().map(|&b| k * v[b]).collect() };
-            let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, 1.0));
+            let zs = rates_against_prediction(s, 1.0);
             assert_consistent(&zs, &format!("{kin:?} {field}: rates against Lambda kT/S"));
             let wrong = match (expect == 1.0, field) {
                 // Zimm u_T with the longitudinal 1/(4 eta q): half the rate.
@@ -186,8 +182,7 @@ fn harmonic_phonon_exponent_is_one_for_zimm_and_two_for_rouse() {
                 _ => None,
             };
             if let Some((k, what)) = wrong {
-                let zs = zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, k));
-                assert_inconsistent(&zs, what);
+                assert_inconsistent(&rates_against_prediction(s, k), what);
             }
         }
     }
