@@ -67,11 +67,51 @@ fn fingerprint(p: &Path) -> Vec<(String, String)> {
         .unwrap()
 }
 
+/// A tethered sheet with the phonons' correlations: observers whose groups nest
+/// (`/correlation/phonon_L`), so their slices' `partial_` groups do too.
+const TETHERED: &str = r#"[membrane]
+model = "tethered"
+kappa = 1.0
+lame_mu = 1.0
+lame_lambda = 1.0
+kT = 0.5
+
+[box]
+n = 8
+length = 8.0
+
+[dynamics]
+kinetics = "zimm"
+viscosity = 1.0
+dt = 0.05
+
+[run]
+steps = 2000
+replicas = 12
+seed = 78
+
+[observe.correlation]
+every = 2
+max_lag = 10
+phonons = true
+"#;
+
 #[test]
 fn three_uneven_slices_merge_to_the_whole_run_bit_for_bit() {
-    let d = dir("ok");
+    slices_merge_to_the_whole_run("ok", SCENE, "msd/dh2");
+}
+
+#[test]
+fn nested_observer_groups_merge_bit_for_bit() {
+    slices_merge_to_the_whole_run("nested", TETHERED, "correlation/phonon_T/rate");
+}
+
+/// The whole run against three uneven slices merged; `must_have` is a dataset
+/// the comparison must include.
+fn slices_merge_to_the_whole_run(tag: &str, text: &str, must_have: &str) {
+    let d = dir(tag);
     let scene = d.join("s.toml");
-    std::fs::write(&scene, SCENE).unwrap();
+    std::fs::write(&scene, text).unwrap();
     let s = scene.to_str().unwrap();
     let path = |n: &str| d.join(n).to_str().unwrap().to_string();
     ok(flicker(&["run", s, "--quiet", "--out", &path("all.h5")]));
@@ -100,6 +140,10 @@ fn three_uneven_slices_merge_to_the_whole_run_bit_for_bit() {
         fingerprint(&d.join("merged.h5")),
     );
     assert!(a.len() > 40, "only {} entries compared", a.len());
+    assert!(
+        a.iter().any(|(n, _)| n == must_have),
+        "{must_have} not compared"
+    );
     let names: Vec<&String> = a.iter().map(|x| &x.0).collect();
     assert_eq!(names, b.iter().map(|x| &x.0).collect::<Vec<_>>());
     for (x, y) in a.iter().zip(&b) {

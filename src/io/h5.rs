@@ -299,10 +299,25 @@ impl Reader {
                 out.push((format!("@{n}"), attr_text(&a)));
             }
         }
-        let mut groups = self.root_groups();
-        groups.sort();
-        for g in groups {
-            let grp = self.f.root_group().group(&g).map_err(|e| self.bad(&g, e))?;
+        // Every group, nested ones (a section "a/b") included, in path order.
+        let mut groups: Vec<(String, rust_hdf5::H5Group)> = Vec::new();
+        let mut stack = vec![(String::new(), self.f.root_group())];
+        while let Some((path, grp)) = stack.pop() {
+            for name in grp.group_names().unwrap_or_default() {
+                let child = if path.is_empty() {
+                    name.clone()
+                } else {
+                    format!("{path}/{name}")
+                };
+                let sub = grp.group(&name).map_err(|e| self.bad(&child, e))?;
+                stack.push((child, sub));
+            }
+            if !path.is_empty() {
+                groups.push((path, grp));
+            }
+        }
+        groups.sort_by(|a, b| a.0.cmp(&b.0));
+        for (g, grp) in groups {
             let mut an = grp.attr_names().unwrap_or_default();
             an.sort();
             for n in an {
