@@ -256,3 +256,62 @@ fn anomalous_dynamic_exponent_gives_frey_nelson_alpha() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The anomalous 32^2 Zimm sheet's phonons (docs/tethered.md, "In the plane"):
+/// its own HMC statics, then 8 replicas x t = 2000 of etd2 from a presampled
+/// start, lags of 0.1 up to t = 4 (the phonons' first-cumulant windows).
+/// Ignored by default (about 300 s CPU with the statics). Run with
+/// `cargo test --test suite tethered_dynamic_exponent:: -- --ignored --nocapture`.
+fn anomalous_phonon_dynamics(statics: &str) -> String {
+    format!(
+        "{}[dynamics]\nkinetics = \"zimm\"\nviscosity = 1.0\nintegrator = \"etd2\"\ndt = 0.02\n\n[run]\nsteps = 100000\nequilibration = 100\npresample = 200\npresample_dt = 0.1\npresample_steps = 15\nreplicas = 8\nseed = 81\n\n[observe.correlation]\nevery = 5\nmax_lag = 40\nstatics = {statics:?}\nz_q_min = 0.19\nz_q_max = 0.89\nphonons = true\n",
+        crate::tethered_anomalous_dynamics::SHEET
+    )
+}
+
+/// What must hold for the nonlinear phonon dynamics whatever the box: no fitted
+/// rate above its first cumulant Lambda_u kT/S_u by more than 4 errors (Jensen:
+/// a reversible overdamped mode's C/S is a mixture of exponentials of mean
+/// rate Gamma_1) and the statics spectrum softened (w > 0 by 4 errors; harmonic
+/// w = 0). Not asserted: z_u against the harmonic 1 (u_L's 1.15 +- 0.06 at 32^2,
+/// its error scaled by chi^2/dof ~ 20, is only 2.4 errors away). Must fail, and
+/// does: the same bound at 0.3 Gamma_1.
+#[test]
+#[ignore]
+fn anomalous_phonon_rates_obey_the_first_cumulant_bound() {
+    let dir = std::env::temp_dir().join(format!("flicker-tdynzua-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let h5 = run_statics(&dir, &crate::tethered_anomalous_dynamics::statics_scene());
+    let secs = run(&anomalous_phonon_dynamics(h5.to_str().unwrap()), &[]);
+    for field in ["phonon_L", "phonon_T"] {
+        let s = section(&secs, &format!("correlation/{field}"));
+        let (z, ze, zp) = exponents(s);
+        let (w, we) = (one(data(s, "w_statics")), one(data(s, "w_statics_err")));
+        let (b, be) = (
+            one(data(s, "beta_scaling")),
+            one(data(s, "beta_scaling_err")),
+        );
+        eprintln!(
+            "{field}: z_u = {z:.4} +- {ze:.4} (first cumulant {zp:.4}), w = {w:.4} +- {we:.4}, beta = {b:.4} +- {be:.4}, Frey–Nelson {:?}",
+            data(s, "beta_frey_nelson")
+        );
+        assert!(w > 4.0 * we, "{field}: w = {w} +- {we} not softened");
+        // Jensen: rate <= Gamma_1 within 4 errors in every fitted bin.
+        let over = |k: f64| -> Vec<f64> {
+            rates_against_prediction(s, k)
+                .into_iter()
+                .filter(|&z| z > 4.0)
+                .collect()
+        };
+        assert!(
+            over(1.0).is_empty(),
+            "{field}: rates above Gamma_1: {:?}",
+            over(1.0)
+        );
+        assert!(
+            !over(0.3).is_empty(),
+            "must fail: {field} rates all below 0.3 Gamma_1"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
