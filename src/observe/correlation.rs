@@ -504,7 +504,8 @@ impl CorrelationSpec {
             }
             Scaling::InPlane { spectrum, eta } => {
                 let z_fn = |w: f64, y: f64| 2.0 + w - y;
-                let mut fn_betas = Vec::new();
+                // [at w_statics, at the Ward w of eta_b, at eta_b = 0.821]; NaN where not known.
+                let mut fn_betas = [f64::NAN; 3];
                 if let Some(sp) = spectrum {
                     // S_u ~ q^-(2+w): the displacement grows as t^(w/z).
                     let (w, w_err) = (-sp.slope - 2.0, sp.err);
@@ -522,7 +523,7 @@ impl CorrelationSpec {
                         sec.datasets
                             .push(("dynamic_exponent_frey_nelson".into(), scalar(z_fn(w, y))));
                         let b = w / z_fn(w, y);
-                        fn_betas.push(b);
+                        fn_betas[0] = b;
                         text += &format!(
                             "  Frey–Nelson at this w: z = 2 + w - y = {:.4} (y = {y}), beta = w/z = {b:.4} (z-score {:.2})\n",
                             z_fn(w, y),
@@ -538,7 +539,7 @@ impl CorrelationSpec {
                     if let Some(y) = p.y {
                         let w_scsa = 2.0 - 2.0 * ETA_B_SCSA;
                         let (b, b_scsa) = (w / z_fn(w, y), w_scsa / z_fn(w_scsa, y));
-                        fn_betas.extend([b, b_scsa]);
+                        fn_betas[1..].copy_from_slice(&[b, b_scsa]);
                         text += &format!(
                             "  Frey–Nelson with the Ward identity w = 2 - 2 eta_b = {w:.4} +- {:.4}: z = {:.4}, beta = {b:.4}; at eta_b = {ETA_B_SCSA}: beta = {b_scsa:.4}\n",
                             2.0 * eta_err,
@@ -546,9 +547,9 @@ impl CorrelationSpec {
                         );
                     }
                 }
-                if !fn_betas.is_empty() {
+                if fn_betas.iter().any(|b| b.is_finite()) {
                     sec.datasets
-                        .push(("beta_frey_nelson".into(), Data::F64(fn_betas)));
+                        .push(("beta_frey_nelson".into(), Data::F64(fn_betas.to_vec())));
                 }
             }
         }
