@@ -264,7 +264,8 @@ fn fft_table() {
         let mut run = |i: usize| match i {
             0 => ffts.ten(),
             1 => {
-                w.eval(&x, &mut out, false);
+                // As the integrators call it: `out` is +0 off the disc.
+                w.eval_on_support(&x, &mut out, false);
                 black_box(&mut out);
             }
             2 => p1.integrator.advance(&mut x, Gap::Steps(1), &mut noise),
@@ -1063,10 +1064,38 @@ fn samplers_table() {
     }
 }
 
+/// Only steps of one scheme, for a profiler (`perf record ... -- steps`):
+/// `TETHERED_FFT_N` (first value, default 256), `TETHERED_STEP_SCHEME`
+/// (default etd1), for `TETHERED_STEP_SECONDS` of CPU (default 10).
+fn steps_only() {
+    let n = env_list("TETHERED_FFT_N", vec![256usize])[0];
+    let scheme: String = env_list("TETHERED_STEP_SCHEME", vec!["etd1".to_string()])[0].clone();
+    let seconds: f64 = env_list("TETHERED_STEP_SECONDS", vec![10.0])[0];
+    let p = plan(&scene(
+        n,
+        1.0,
+        1.0,
+        &format!("kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"{scheme}\"\ndt = 0.01"),
+    ));
+    let (mut x, mut noise) = start(&p, 1);
+    let t0 = cpu();
+    let mut steps = 0u64;
+    while cpu() - t0 < seconds {
+        p.integrator.advance(&mut x, Gap::Steps(100), &mut noise);
+        steps += 100;
+    }
+    assert!(x.all_finite());
+    println!(
+        "{scheme}, n = {n}: {steps} steps, {:.3e} CPU s per step",
+        (cpu() - t0) / steps as f64
+    );
+}
+
 fn main() {
     let arg = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     match arg.as_deref() {
         Some("fft") => fft_table(),
+        Some("steps") => steps_only(),
         Some("samplers") => samplers_table(),
         _ => {
             fft_table();

@@ -50,6 +50,13 @@ pub trait ForceWork: Send {
     /// out <- N(x) for every component and packed mode. Returns the nonlinear
     /// energy V(x) when `energy` is true (else any value).
     fn eval(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64;
+    /// As [`Self::eval`], but writes `out` only on [`NonlinearForce::support`]:
+    /// the caller guarantees that `out` is +0 outside it (a buffer zeroed once
+    /// and written since only by this method). Saves clearing the buffer,
+    /// which at n = 256 is a megabyte of writes per evaluation.
+    fn eval_on_support(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
+        self.eval(x, out, energy)
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -160,8 +167,17 @@ pub struct NonlinearIntegrator {
     slaved: Option<Slaved>,
     /// [`NonlinearForce::support`], or all modes.
     support: Vec<std::ops::Range<usize>>,
+    /// Where etd1's map reads N and c1: the support when the map's streams
+    /// outgrow the cache, else all modes (see [`Self::etd1_draw`]).
+    map_runs: Vec<std::ops::Range<usize>>,
     pool: Mutex<Vec<Work>>,
 }
+
+/// Above this many bytes of etd1 map streams (x, N, D, c1, B) the map skips
+/// N and c1 off the force's support. Measured (A/B, on-CPU, medians of 10 – 20
+/// interleaved runs): etd1 / its FFTs 1.575 -> 1.50 at n = 256 (7 MB), a wash
+/// at n = 128 (1.8 MB), 1.41 -> 1.50 at n = 32 (0.1 MB).
+const MAP_SPLIT_BYTES: usize = 2 << 20;
 
 /// phi2(y) = (e^{-y} - 1 + y)/y^2, by its series for small y.
 fn phi2(y: f64) -> f64 {
@@ -231,6 +247,12 @@ impl NonlinearIntegrator {
         let support = force
             .support()
             .unwrap_or_else(|| std::iter::once(0..ms.len()).collect());
+        // x, N, D, c1, B: 72 bytes per mode and component.
+        let map_runs = if 72 * comps * ms.len() > MAP_SPLIT_BYTES {
+            support.clone()
+        } else {
+            vec![0..ms.len()]
+        };
         NonlinearIntegrator {
             scheme,
             force,
@@ -243,6 +265,7 @@ impl NonlinearIntegrator {
             dt,
             slaved: None,
             support,
+            map_runs,
             pool: Mutex::new(Vec::new()),
         }
     }
@@ -323,7 +346,7 @@ impl NonlinearIntegrator {
         s / (2.0 * self.area)
     }
 
-    /// N at x (+ offset), into `out`.
+    /// N at x (+ offset), into `out` (a `Work` buffer: +0 off the support).
     fn eval(
         force: &mut dyn ForceWork,
         x: &Fields,
@@ -333,14 +356,14 @@ impl NonlinearIntegrator {
         energy: bool,
     ) -> f64 {
         match offset {
-            None => force.eval(x, out, energy),
+            None => force.eval_on_support(x, out, energy),
             Some(o) => {
                 for ((e, a), b) in xe.c.iter_mut().zip(&x.c).zip(&o.c) {
                     for ((e, a), b) in e.iter_mut().zip(a).zip(b) {
                         *e = a + b;
                     }
                 }
-                force.eval(xe, out, energy)
+                force.eval_on_support(xe, out, energy)
             }
         }
     }
@@ -373,30 +396,62 @@ impl NonlinearIntegrator {
     /// in L1 (the linear engine's streaming, [`super::apply_affine`]): the same
     /// numbers, in the same stream order, as `noise.fill(z)` then
     /// [`Self::etd1_map`], without the 3n^2 buffer or the per-mode branches.
+    ///
+    ///
+    /// Off the force's support N = +0 and c1 >= 0, so x d - N c1 = x d exactly:
+    /// there the map may skip reading N and c1 (x' = D x + B z, the same bits).
+    /// It does when its streams outgrow the cache ([`MAP_SPLIT_BYTES`]): at
+    /// n = 256 that is two thirds of the modes and 24 of 72 bytes each, while
+    /// at n = 32 (runs of ~10 modes, all in L2) the split loop costs more.
     fn etd1_draw(&self, x: &mut Fields, n: &Fields, noise: &mut Noise) {
         let nc = self.n_complex;
+        let sup = &self.map_runs;
         for c in &self.coeffs {
             let (fc, fr) = x.c[c.comp].split_at_mut(nc);
             let (nfc, nfr) = n.c[c.comp].split_at(nc);
-            let mut k = 0;
+            let (mut k, mut ri) = (0, 0);
             noise.stream(
                 2 * nc,
                 2 * super::CHUNK,
                 #[inline(always)]
                 |zn| {
-                    let len = zn.len() / 2;
-                    let r = k..k + len;
-                    for ((((z, &d), &c1), &b), (nv, zn)) in fc[r.clone()]
-                        .iter_mut()
-                        .zip(&c.d[r.clone()])
-                        .zip(&c.c1[r.clone()])
-                        .zip(&c.b[r.clone()])
-                        .zip(nfc[r].iter().zip(zn.chunks_exact(2)))
-                    {
-                        z.re = z.re * d - nv.re * c1 + b * zn[0];
-                        z.im = z.im * d - nv.im * c1 + b * zn[1];
+                    let end = k + zn.len() / 2;
+                    let mut m = k;
+                    while m < end {
+                        while ri < sup.len() && sup[ri].end <= m {
+                            ri += 1;
+                        }
+                        let (inside, stop) = match sup.get(ri) {
+                            Some(r) if r.start <= m => (true, r.end.min(end)),
+                            Some(r) => (false, r.start.min(end)),
+                            None => (false, end),
+                        };
+                        let (r, zs) = (m..stop, &zn[2 * (m - k)..2 * (stop - k)]);
+                        if inside {
+                            for ((((z, &d), &c1), &b), (nv, zn)) in fc[r.clone()]
+                                .iter_mut()
+                                .zip(&c.d[r.clone()])
+                                .zip(&c.c1[r.clone()])
+                                .zip(&c.b[r.clone()])
+                                .zip(nfc[r].iter().zip(zs.chunks_exact(2)))
+                            {
+                                z.re = z.re * d - nv.re * c1 + b * zn[0];
+                                z.im = z.im * d - nv.im * c1 + b * zn[1];
+                            }
+                        } else {
+                            for (((z, &d), &b), zn) in fc[r.clone()]
+                                .iter_mut()
+                                .zip(&c.d[r.clone()])
+                                .zip(&c.b[r])
+                                .zip(zs.chunks_exact(2))
+                            {
+                                z.re = z.re * d + b * zn[0];
+                                z.im = z.im * d + b * zn[1];
+                            }
+                        }
+                        m = stop;
                     }
-                    k += len;
+                    k = end;
                 },
             );
             for (i, (z, nv)) in fr.iter_mut().zip(nfr).enumerate() {
@@ -490,7 +545,7 @@ impl NonlinearIntegrator {
                 }
             }
             NlScheme::Mala => {
-                let u0 = self.harmonic(x) + force.eval(x, n0, true);
+                let u0 = self.harmonic(x) + force.eval_on_support(x, n0, true);
                 for (a, b) in x0.c.iter_mut().zip(&x.c) {
                     a.copy_from_slice(b);
                 }
@@ -498,7 +553,7 @@ impl NonlinearIntegrator {
                 let uni =
                     0.5 * crate::noise::special::erfc(-noise.normal() / std::f64::consts::SQRT_2);
                 self.etd1_map(x, n0, z);
-                let u1 = self.harmonic(x) + force.eval(x, n1, true);
+                let u1 = self.harmonic(x) + force.eval_on_support(x, n1, true);
                 // log q(x'|x) = -|z|^2/2; the reverse move needs
                 // z' = (x - D x' + c1 N(x'))/B.
                 let fwd: f64 = -0.5 * z.iter().map(|v| v * v).sum::<f64>();
@@ -544,7 +599,7 @@ impl NonlinearIntegrator {
                         };
                     }
                 }
-                let h0 = self.harmonic(x) + self.harmonic(v) + force.eval(x, n0, true);
+                let h0 = self.harmonic(x) + self.harmonic(v) + force.eval_on_support(x, n0, true);
                 let (s, co) = self.dt.sin_cos();
                 let half = 0.5 * self.dt;
                 let mut vnl = 0.0;
@@ -558,7 +613,7 @@ impl NonlinearIntegrator {
                             g[m] = b * co - a * s;
                         }
                     }
-                    vnl = force.eval(x, n0, true);
+                    vnl = force.eval_on_support(x, n0, true);
                     kick(&self.coeffs, v, n0, half, self.modes);
                 }
                 let h1 = self.harmonic(x) + self.harmonic(v) + vnl;
@@ -646,5 +701,97 @@ impl Integrator for NonlinearIntegrator {
     }
     fn jumps(&self) -> bool {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::integrate::PerMode;
+    use crate::model::tethered::TetheredForce;
+
+    /// Three 1x1 blocks (h, u_L, u_T) with Rouse- or Zimm-like rates.
+    fn ops(ms: &ModeSet, zimm: bool) -> Vec<BlockOps> {
+        (0..3)
+            .map(|c| {
+                let mut energy = PerMode::new(1, ms.len());
+                let mut mobility = PerMode::new(1, ms.len());
+                for m in 0..ms.len() {
+                    let q = ms.q[m];
+                    energy.data[m] = if c == 0 {
+                        q.powi(4)
+                    } else {
+                        (1.0 + c as f64) * q * q
+                    };
+                    mobility.data[m] = if zimm { 1.0 / (4.0 * q) } else { 1.0 };
+                }
+                BlockOps {
+                    comps: vec![c],
+                    energy,
+                    mobility,
+                    rates: vec![],
+                    complex_rates: None,
+                }
+            })
+            .collect()
+    }
+
+    /// etd1's streamed map (normals drawn as they are used; N and c1 read
+    /// everywhere or only on the force's support) gives the bits of the plain
+    /// formula with the normals drawn into a buffer first, step after step,
+    /// full and h-only.
+    #[test]
+    fn streamed_etd1_map_is_the_plain_formula() {
+        for (n, zimm, split) in [
+            (8usize, false, true),
+            (24, true, true),
+            (24, true, false),
+            (48, false, true),
+        ] {
+            let ms = ModeSet::new(n, 0.7 * n as f64);
+            for force in [
+                TetheredForce::new(1.2, 0.8, &ms),
+                TetheredForce::new(1.2, 0.8, &ms).effective(),
+            ] {
+                let force: Arc<dyn NonlinearForce> = Arc::new(force);
+                let mut it = NonlinearIntegrator::new(
+                    NlScheme::Etd1,
+                    force.clone(),
+                    &ops(&ms, zimm),
+                    &ms,
+                    0.3,
+                    0.05,
+                );
+                assert!(it.support.iter().map(|r| r.len()).sum::<usize>() < ms.len());
+                assert_eq!(it.map_runs, vec![0..ms.len()], "small boxes do not split");
+                if split {
+                    it.map_runs = it.support.clone();
+                }
+                let mut w = force.workspace();
+                let mut x = Fields::zeros(3, ms.len());
+                let (mut a, mut b) = (Noise::for_replica(4, 1), Noise::for_replica(4, 1));
+                let mut z = vec![0.0; it.normals()];
+                a.fill(&mut z);
+                it.etd1_map(&mut x, &Fields::zeros(3, ms.len()), &z);
+                let mut y = x.clone();
+                b.fill(&mut z);
+                let mut nf = Fields::zeros(3, ms.len());
+                let mut ns = Fields::zeros(3, ms.len());
+                for _ in 0..5 {
+                    w.eval(&x, &mut nf, false);
+                    a.fill(&mut z);
+                    it.etd1_map(&mut x, &nf, &z);
+                    w.eval_on_support(&y, &mut ns, false);
+                    it.etd1_draw(&mut y, &ns, &mut b);
+                }
+                assert!(x.c[0].iter().any(|v| v.norm() > 0.0));
+                for (p, q) in x.c.iter().flatten().zip(y.c.iter().flatten()) {
+                    assert_eq!(
+                        (p.re.to_bits(), p.im.to_bits()),
+                        (q.re.to_bits(), q.im.to_bits())
+                    );
+                }
+            }
+        }
     }
 }

@@ -651,6 +651,11 @@ impl TetheredWork {
 impl ForceWork for TetheredWork {
     fn eval(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
         self.clear(out);
+        self.eval_on_support(x, out, energy)
+    }
+
+    /// Writes every disc mode of h (and of u_L, u_T in the full model), nothing else.
+    fn eval_on_support(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
         let TetheredWork {
             f,
             t,
@@ -994,6 +999,49 @@ mod tests {
         let e0 = w.eval(&u, &mut out, true);
         assert!(e0.abs() < 1e-14);
         assert!(out.c.iter().flatten().all(|z| z.norm() < 1e-14));
+    }
+
+    /// `eval_on_support` into a buffer that only it has written since it was
+    /// zeroed gives the bits of `eval` into a dirty buffer, full and h-only,
+    /// and `support` is where the force lives: outside it, +0 in every component.
+    #[test]
+    fn eval_on_support_is_eval_on_a_zeroed_buffer() {
+        let ms = ModeSet::new(24, 13.0);
+        for f in [
+            TetheredForce::new(1.1, 0.6, &ms),
+            TetheredForce::new(1.1, 0.6, &ms).effective(),
+        ] {
+            let mut w = f.workspace();
+            let mut kept = Fields::zeros(3, ms.len());
+            for seed in 0..3 {
+                let x = random_fields(&ms, 20 + seed, [3.0, 0.5, 0.4]);
+                let mut dirty = random_fields(&ms, 40 + seed, [1.0, 1.0, 1.0]);
+                let e_full = w.eval(&x, &mut dirty, true);
+                let e_kept = w.eval_on_support(&x, &mut kept, true);
+                assert_eq!(e_full.to_bits(), e_kept.to_bits());
+                for (a, b) in dirty.c.iter().flatten().zip(kept.c.iter().flatten()) {
+                    assert_eq!(
+                        (a.re.to_bits(), a.im.to_bits()),
+                        (b.re.to_bits(), b.im.to_bits())
+                    );
+                }
+            }
+            let inside = f.support().unwrap();
+            let on = |m: usize| inside.iter().any(|r| r.contains(&m));
+            assert!(
+                kept.c[0]
+                    .iter()
+                    .enumerate()
+                    .any(|(m, z)| on(m) && z.norm() > 0.0)
+            );
+            for c in &kept.c {
+                for (m, z) in c.iter().enumerate() {
+                    if !on(m) {
+                        assert_eq!((z.re.to_bits(), z.im.to_bits()), (0, 0), "mode {m}");
+                    }
+                }
+            }
+        }
     }
 
     /// The lattice one-loop sum tends to the continuum 3 kT Y q^2/(16 pi kappa)
