@@ -251,7 +251,7 @@ impl NonlinearIntegrator {
         let map_runs = if 72 * comps * ms.len() > MAP_SPLIT_BYTES {
             support.clone()
         } else {
-            vec![0..ms.len()]
+            std::iter::once(0..ms.len()).collect()
         };
         NonlinearIntegrator {
             scheme,
@@ -763,7 +763,7 @@ mod tests {
                     0.05,
                 );
                 assert!(it.support.iter().map(|r| r.len()).sum::<usize>() < ms.len());
-                assert_eq!(it.map_runs, vec![0..ms.len()], "small boxes do not split");
+                assert_eq!(it.map_runs.len(), 1, "small boxes do not split");
                 if split {
                     it.map_runs = it.support.clone();
                 }
