@@ -5,7 +5,7 @@
 use crate::observe::Section;
 
 struct Panel<'a> {
-    title: &'a str,
+    title: String,
     xlabel: &'a str,
     ylabel: &'a str,
     q: &'a [f64],
@@ -50,7 +50,8 @@ fn panel(p: &Panel, x0: f64) -> String {
     let ys = pts
         .clone()
         .flat_map(|((_, y), e)| [*y, (y - e).max(y * 0.5), y + e])
-        .chain(p.theory.iter().copied());
+        .chain(p.theory.iter().copied())
+        .chain(p.extra.into_iter().flatten().copied());
     let Some((yl, yh)) = log_range(ys) else {
         return s;
     };
@@ -65,7 +66,7 @@ fn panel(p: &Panel, x0: f64) -> String {
     s += &format!(
         "<text x='{}' y='24' font-size='14' text-anchor='middle'>{}</text>\n",
         x0 + M.0 + pw / 2.0,
-        esc(p.title)
+        esc(&p.title)
     );
     for d in xl as i32..=xh as i32 {
         let x = fx(10f64.powi(d));
@@ -267,7 +268,7 @@ pub fn figure(sections: &[Section], title: &str) -> String {
     let mut panels = Vec::new();
     for d in &derived {
         panels.push(Panel {
-            title: "scattering, first k: -ln S(k,t)",
+            title: "scattering, first k: -ln S(k,t)".into(),
             xlabel: "t",
             ylabel: "-ln S(k,t)",
             q: &d[0],
@@ -279,19 +280,24 @@ pub fn figure(sections: &[Section], title: &str) -> String {
     }
     for sec in sections {
         for &(group, ptitle, x, y, e, t, xlabel, ylabel) in PANELS {
-            if sec.group != group {
+            // Nested observer groups ("correlation/phonon_L") draw as their parent.
+            let Some(sub) = sec.group.strip_prefix(group) else {
+                continue;
+            };
+            if !(sub.is_empty() || sub.starts_with('/')) {
                 continue;
             }
             if let (Some(q), Some(y), Some(err), Some(theory)) =
                 (sec.f64(x), sec.f64(y), sec.f64(e), sec.f64(t))
             {
-                let extra = if group == "msd" {
-                    sec.f64("dh2_asymptotic")
-                } else {
-                    None
+                let extra = match group {
+                    "msd" => sec.f64("dh2_asymptotic"),
+                    // The first cumulant of the measured statics (observe.correlation.statics).
+                    "correlation" => sec.f64("rate_prediction"),
+                    _ => None,
                 };
                 panels.push(Panel {
-                    title: ptitle,
+                    title: format!("{ptitle}{}", sub.replace('/', " ")),
                     xlabel,
                     ylabel,
                     q,
@@ -312,7 +318,7 @@ pub fn figure(sections: &[Section], title: &str) -> String {
         s += &panel(p, i as f64 * W);
     }
     s += &format!(
-        "<text x='10' y='{}' font-size='11' fill='#555'>{title} — blue: measured with error bars; red: theory; green dashed: fitted stretched exponential / infinite-sheet power law</text>\n</svg>\n",
+        "<text x='10' y='{}' font-size='11' fill='#555'>{title} — blue: measured with error bars; red: theory; green dashed: fitted stretched exponential / infinite-sheet power law / first cumulant kT Lambda/S of the measured statics</text>\n</svg>\n",
         H + 12.0,
         title = esc(title)
     );
@@ -476,4 +482,47 @@ pub fn lines_figure(panels: &[LinePanel], caption: &str) -> String {
         esc(caption)
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::observe::Data;
+
+    fn rates(group: &str, with_prediction: bool) -> Section {
+        let mut s = Section::new(group);
+        let v = |x: &[f64]| Data::F64(x.to_vec());
+        s.datasets.push(("q".into(), v(&[0.2, 0.4, 0.8])));
+        s.datasets.push(("rate".into(), v(&[0.01, 0.1, 1.0])));
+        s.datasets.push(("rate_err".into(), v(&[0.001, 0.01, 0.1])));
+        s.datasets
+            .push(("rate_theory".into(), v(&[0.02, 0.2, 2.0])));
+        if with_prediction {
+            s.datasets
+                .push(("rate_prediction".into(), v(&[0.012, 0.11, 1.1])));
+        }
+        s
+    }
+
+    /// Nested correlation groups get their own panel, and the first cumulant
+    /// of the statics is drawn (dashed) where the section has it.
+    #[test]
+    fn correlation_panels_include_the_phonons_and_the_first_cumulant() {
+        let svg = figure(
+            &[
+                rates("correlation", false),
+                rates("correlation/phonon_L", true),
+                rates("correlations", true),
+            ],
+            "t",
+        );
+        assert!(svg.contains(">relaxation rate<"));
+        assert!(svg.contains(">relaxation rate phonon_L<"));
+        assert_eq!(
+            svg.matches("relaxation rate").count(),
+            2,
+            "no panel for a group that only shares the prefix"
+        );
+        assert_eq!(svg.matches("stroke-dasharray").count(), 1);
+    }
 }
