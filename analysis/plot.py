@@ -3,7 +3,8 @@
 
 usage: plot.py RESULT.h5 [OUT.png]      (pip install -r analysis/requirements.txt)
 
-One panel per observable present: S(q) with theory; relaxation rates; the MSD with
+One panel per observable present: S(q) with theory; relaxation rates (phonons too,
+and the statics' first cumulant); the MSD with
 the finite-box theory and the infinite-sheet power law; -ln S(k,t) against t on
 log-log axes (slope = stretched exponent) with the fitted line; the step response
 against (C(0) - C(t))/kT."""
@@ -14,6 +15,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -29,10 +31,23 @@ def spectrum(ax, g):
 
 
 def correlation(ax, g):
-    q, r = g["q"][()], g["rate"][()]
-    ok = np.isfinite(r)
-    ax.errorbar(q[ok], r[ok], yerr=g["rate_err"][()][ok], fmt=".", ms=3, label="flicker")
-    ax.loglog(q, g["rate_theory"][()], "-", lw=1, label=r"$\Lambda(q)E(q)$")
+    """The height's rates and, for tethered scenes with `phonons`, u_L's and u_T's;
+    dashed: the first cumulant kT Lambda/S of the measured statics, when present."""
+    subs = [("h", g)] + [(k, g[k]) for k in ("phonon_L", "phonon_T") if k in g]
+    for name, s in subs:
+        q, r = s["q"][()], s["rate"][()]
+        ok = np.isfinite(r)
+        label = name
+        if "dynamic_exponent" in s:
+            label += f", z = {s['dynamic_exponent'][0]:.3f} ± {s['dynamic_exponent_err'][0]:.3f}"
+        line = ax.errorbar(q[ok], r[ok], yerr=s["rate_err"][()][ok], fmt=".", ms=3, label=label)
+        c = line[0].get_color()
+        ax.loglog(q, s["rate_theory"][()], "-", lw=1, color=c, alpha=0.6)
+        if "rate_prediction" in s:
+            ax.loglog(q, s["rate_prediction"][()], "--", lw=1, color=c)
+    ax.plot([], [], "k-", lw=1, alpha=0.6, label="harmonic theory")
+    if any("rate_prediction" in s for _, s in subs):
+        ax.plot([], [], "k--", lw=1, label="first cumulant of the statics")
     ax.set(xlabel="$q$", ylabel=r"$\Gamma(q)$", title="relaxation rate")
 
 
@@ -77,6 +92,7 @@ def main(path, out):
         for ax, name in zip(axes[0], groups):
             PANELS[name](ax, f[name])
             ax.legend(fontsize=7)
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         name = f.attrs.get("scene_name", path)
         fig.suptitle(name.decode() if isinstance(name, bytes) else name)
         fig.tight_layout()
