@@ -260,9 +260,12 @@ impl<'p> Replica<'p> {
                 .apply(&mut rep.x, plan.modes.n_complex, &mut rep.noise);
         }
         if let Some(p) = &plan.presampler {
-            let (accepted, _) =
+            let (accepted, proposed) =
                 p.advance_counted(&mut rep.x, Gap::Steps(s.run.presample), &mut rep.noise);
             check_finite(plan, &rep.x, replica, 0, "presampling")?;
+            for a in rep.accs.iter_mut() {
+                a.after_presample(accepted, proposed);
+            }
             if accepted == 0 && s.run.presample >= 20 {
                 return Err(crate::error::Error::runtime(format!(
                     "{}: replica {replica}: the presampling accepted none of its run.presample = {} hmc trajectories: lower run.presample_dt = {:e}",

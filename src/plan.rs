@@ -783,6 +783,14 @@ impl Plan {
                 steps_per_move: scene.dynamics.hmc_steps.max(1),
             }));
         }
+        if scene.run.presample > 0 {
+            observers.push(Box::new(crate::observe::sampler::PresampleSpec {
+                every: scene.run.steps.max(1),
+                trajectories: scene.run.presample,
+                dt: scene.run.presample_dt,
+                steps: scene.run.presample_steps,
+            }));
+        }
         let slaved = SlavedDraw::new(&model.slaved(), &ms);
         let mut inv_var = vec![Vec::new(); model.components().len()];
         for op in &ops {

@@ -82,6 +82,9 @@ pub trait Accumulator: Send {
     /// Called after every update of the free trajectory with the Monte Carlo
     /// moves it accepted and proposed (zeros for a dynamics).
     fn after_advance(&mut self, _accepted: u64, _proposed: u64) {}
+    /// Called once, after `run.presample`, with the trajectories it accepted
+    /// and proposed.
+    fn after_presample(&mut self, _accepted: u64, _proposed: u64) {}
     fn observe(&mut self, x: &Fields);
     fn finish(self: Box<Self>) -> SeriesSet;
     /// Write the state a checkpoint keeps (not scratch space).

@@ -1,5 +1,5 @@
 //! Acceptance of a Metropolis-adjusted sampler (`mala`, `hmc`), `/sampler` in the
-//! file. The counts are per replica and live in the accumulator (not in the
+//! file, and of a Langevin scene's HMC presampling (`run.presample`), `/presample`. The counts are per replica and live in the accumulator (not in the
 //! shared integrator), so they go through checkpoints, slices and `flicker merge`
 //! like every other observable, and do not depend on the thread count.
 //!
@@ -106,6 +106,108 @@ impl ObserverSpec for SamplerSpec {
         format!(
             "sampler acceptance of {}: counted every move, reported every {} steps",
             self.sampler, self.every
+        )
+    }
+}
+
+/// The acceptance of `run.presample`'s HMC trajectories: one sample per
+/// replica (its accepted fraction), taken at the run's last step, so the
+/// error comes from the spread over replicas.
+pub struct PresampleSpec {
+    /// The run's steps: the one observation is at the end.
+    pub every: u64,
+    pub trajectories: u64,
+    pub dt: f64,
+    pub steps: u64,
+}
+
+struct PresampleAcc {
+    series: SeriesSet,
+    accepted: u64,
+    proposed: u64,
+}
+
+impl Accumulator for PresampleAcc {
+    fn after_presample(&mut self, accepted: u64, proposed: u64) {
+        self.accepted += accepted;
+        self.proposed += proposed;
+    }
+    fn observe(&mut self, _x: &Fields) {
+        if self.proposed > 0 {
+            let f = self.accepted as f64 / self.proposed as f64;
+            self.series.parts[0].push(&[f]);
+        }
+        self.accepted = 0;
+        self.proposed = 0;
+    }
+    fn finish(self: Box<Self>) -> SeriesSet {
+        let mut s = self.series;
+        s.finish();
+        s
+    }
+    fn save(&self, w: &mut Enc) {
+        self.series.save(w);
+        w.u64(self.accepted);
+        w.u64(self.proposed);
+    }
+    fn load(&mut self, r: &mut Dec) -> Result<()> {
+        self.series.load(r)?;
+        self.accepted = r.u64()?;
+        self.proposed = r.u64()?;
+        Ok(())
+    }
+}
+
+impl ObserverSpec for PresampleSpec {
+    fn name(&self) -> &'static str {
+        "presample"
+    }
+    fn every(&self) -> u64 {
+        self.every
+    }
+    fn needs_dynamics(&self) -> bool {
+        false
+    }
+    fn start(&self) -> Box<dyn Accumulator + '_> {
+        Box::new(PresampleAcc {
+            series: self.empty(),
+            accepted: 0,
+            proposed: 0,
+        })
+    }
+    fn empty(&self) -> SeriesSet {
+        // One sample per replica; replicas are independent.
+        SeriesSet::new(1, &[1], 1 << 16)
+    }
+    fn reduce(&self, series: &SeriesSet) -> Section {
+        let mut sec = Section::new("presample");
+        let (m, e) = series.parts[0].mean_err();
+        let (rate, err) = (m[0], e[0]);
+        let replicas = series.n_samples();
+        sec.attrs.push(("acceptance".into(), rate));
+        sec.attrs.push(("acceptance_err".into(), err));
+        sec.attrs
+            .push(("trajectories".into(), self.trajectories as f64));
+        sec.attrs.push(("dt".into(), self.dt));
+        sec.attrs.push(("steps".into(), self.steps as f64));
+        sec.datasets
+            .push(("acceptance".into(), Data::F64(vec![rate, err])));
+        sec.report = format!(
+            "Presampling: {} hmc trajectories of {} x {:e} per replica accepted {rate:.4} +- {err:.1e} (over {replicas} replicas)\n",
+            self.trajectories, self.steps, self.dt
+        );
+        sec
+    }
+    fn theory(&self) -> Section {
+        Section::new("presample")
+    }
+    fn memory_bytes(&self) -> usize {
+        8 * (1 << 16)
+    }
+    fn describe(&self) -> String {
+        format!(
+            "presampling acceptance: {} hmc trajectories of {} x {:e} per replica, recorded once",
+            self.trajectories, self.steps, self.dt
         )
     }
 }
