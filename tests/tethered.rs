@@ -371,8 +371,14 @@ fn presampled_langevin_start_is_in_the_nonlinear_equilibrium() {
     // The presampling's acceptance is in the file: one fraction per replica,
     // the error from their spread (100 trajectories each: ~sqrt(a(1-a)/100)/8).
     let acc = data(section(&pre, "presample"), "acceptance");
-    assert!(acc[0] > 0.5 && acc[0] <= 1.0, "presample acceptance {acc:?}");
-    assert!(acc[1] > 0.0 && acc[1] < 0.05, "presample acceptance error {acc:?}");
+    assert!(
+        acc[0] > 0.5 && acc[0] <= 1.0,
+        "presample acceptance {acc:?}"
+    );
+    assert!(
+        acc[1] > 0.0 && acc[1] < 0.05,
+        "presample acceptance error {acc:?}"
+    );
     assert!(!cold.iter().any(|s| s.group == "presample"));
     let ss = section(&statics, "spectrum");
     for name in ["S", "phonon_L", "phonon_T"] {

@@ -19,16 +19,38 @@ pub struct SamplerSpec {
     pub steps_per_move: u64,
 }
 
-struct SamplerAcc {
+/// Accepted and proposed moves since the last observation: of the run's
+/// sampler, or (`presample`) of the presampling before it.
+struct AcceptanceAcc {
     series: SeriesSet,
+    presample: bool,
     accepted: u64,
     proposed: u64,
 }
 
-impl Accumulator for SamplerAcc {
+impl AcceptanceAcc {
+    fn new(series: SeriesSet, presample: bool) -> Self {
+        AcceptanceAcc {
+            series,
+            presample,
+            accepted: 0,
+            proposed: 0,
+        }
+    }
+}
+
+impl Accumulator for AcceptanceAcc {
     fn after_advance(&mut self, accepted: u64, proposed: u64) {
-        self.accepted += accepted;
-        self.proposed += proposed;
+        if !self.presample {
+            self.accepted += accepted;
+            self.proposed += proposed;
+        }
+    }
+    fn after_presample(&mut self, accepted: u64, proposed: u64) {
+        if self.presample {
+            self.accepted += accepted;
+            self.proposed += proposed;
+        }
     }
     fn observe(&mut self, _x: &Fields) {
         if self.proposed > 0 {
@@ -67,11 +89,7 @@ impl ObserverSpec for SamplerSpec {
         false
     }
     fn start(&self) -> Box<dyn Accumulator + '_> {
-        Box::new(SamplerAcc {
-            series: self.empty(),
-            accepted: 0,
-            proposed: 0,
-        })
+        Box::new(AcceptanceAcc::new(self.empty(), false))
     }
     fn empty(&self) -> SeriesSet {
         // Acceptance fractions of successive intervals are nearly independent:
@@ -121,43 +139,6 @@ pub struct PresampleSpec {
     pub steps: u64,
 }
 
-struct PresampleAcc {
-    series: SeriesSet,
-    accepted: u64,
-    proposed: u64,
-}
-
-impl Accumulator for PresampleAcc {
-    fn after_presample(&mut self, accepted: u64, proposed: u64) {
-        self.accepted += accepted;
-        self.proposed += proposed;
-    }
-    fn observe(&mut self, _x: &Fields) {
-        if self.proposed > 0 {
-            let f = self.accepted as f64 / self.proposed as f64;
-            self.series.parts[0].push(&[f]);
-        }
-        self.accepted = 0;
-        self.proposed = 0;
-    }
-    fn finish(self: Box<Self>) -> SeriesSet {
-        let mut s = self.series;
-        s.finish();
-        s
-    }
-    fn save(&self, w: &mut Enc) {
-        self.series.save(w);
-        w.u64(self.accepted);
-        w.u64(self.proposed);
-    }
-    fn load(&mut self, r: &mut Dec) -> Result<()> {
-        self.series.load(r)?;
-        self.accepted = r.u64()?;
-        self.proposed = r.u64()?;
-        Ok(())
-    }
-}
-
 impl ObserverSpec for PresampleSpec {
     fn name(&self) -> &'static str {
         "presample"
@@ -169,11 +150,7 @@ impl ObserverSpec for PresampleSpec {
         false
     }
     fn start(&self) -> Box<dyn Accumulator + '_> {
-        Box::new(PresampleAcc {
-            series: self.empty(),
-            accepted: 0,
-            proposed: 0,
-        })
+        Box::new(AcceptanceAcc::new(self.empty(), true))
     }
     fn empty(&self) -> SeriesSet {
         // One sample per replica; replicas are independent.
