@@ -1,5 +1,6 @@
 //! Acceptance of a Metropolis-adjusted sampler (`mala`, `hmc`), `/sampler` in the
-//! file, and of a Langevin scene's HMC presampling (`run.presample`), `/presample`. The counts are per replica and live in the accumulator (not in the
+//! file, and of a Langevin scene's HMC presampling (`run.presample`),
+//! `/presample`. The counts are per replica and live in the accumulator (not in the
 //! shared integrator), so they go through checkpoints, slices and `flicker merge`
 //! like every other observable, and do not depend on the thread count.
 //!
