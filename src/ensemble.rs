@@ -406,18 +406,27 @@ fn check_finite(plan: &Plan, x: &Fields, replica: u64, step: u64, phase: &str) -
         .flat_map(|o| o.rates.iter())
         .cloned()
         .fold(0.0, f64::max);
-    let cause = if plan.scene.dynamics.integrator.is_explicit() {
+    let (dt, kind) = (plan.scene.dynamics.dt, plan.scene.dynamics.integrator);
+    let cause = if kind.is_explicit() && dt > plan.dt_limit {
         format!(
             "rate*dt = {:.3e} of the stiffest mode is beyond the stability limit of {} (dt limit {:.4e})",
-            rate * plan.scene.dynamics.dt,
+            rate * dt,
             plan.integrator.name(),
             plan.dt_limit
+        )
+    } else if !kind.is_monte_carlo() && plan.model.nonlinear(&plan.modes).is_some() {
+        // Within the harmonic limit (or exact there): the explicit nonlinear
+        // force, whose stiffness grows with kT and the elastic moduli.
+        format!(
+            "the nonlinear force, explicit in {}, is unstable at dynamics.dt = {dt:e} for this sheet (its stiffness grows with kT and the Lame moduli and as 1/kappa): lower dynamics.dt, or sample statics with integrator = \"hmc\" or \"mala\" (exact at any step)",
+            plan.integrator.name()
         )
     } else {
         "floating-point range exceeded by the scene's parameters".to_string()
     };
     Err(Error::runtime(format!(
-        "replica {replica}: field {} {what} by step {step} of the {phase} at mode k = {:?} (|q| = {:.4e}); likely cause: {cause}; no result file was written",
+        "{}: replica {replica}: field {} {what} by step {step} of the {phase} at mode k = {:?} (|q| = {:.4e}); likely cause: {cause}; no result file was written",
+        plan.scene.file,
         plan.model.components()[c],
         ms.k[m],
         ms.q[m],
