@@ -891,6 +891,33 @@ impl Plan {
         comps.saturating_mul(m).saturating_mul(updates)
     }
 
+    /// For a model with a nonlinear force: its evaluations per step (per move
+    /// for mala, per trajectory for hmc), which set the cost; None otherwise.
+    fn force_evals_per_step(&self) -> Option<u64> {
+        self.model.nonlinear(&self.modes)?;
+        let d = &self.scene.dynamics;
+        Some(match d.integrator {
+            IntegratorKind::Etd1 => 1,
+            IntegratorKind::Hmc => d.hmc_steps + 1,
+            _ => 2,
+        })
+    }
+
+    /// Estimated CPU seconds of one replica of a nonlinear scene: per force
+    /// evaluation 1.2x its 10 FFTs, per step another 0.25x for the map and the
+    /// normals (README, "Time per step vs its FFTs"); 10 FFTs of 256^2 took
+    /// ~4.5e-3 s here, scaled as n^2 log n. A lower estimate: the etd2 runs of
+    /// configs/tethered-sampler-64-*.toml took 1.1x it, the hmc one 2.5x (its
+    /// slaved phonon draws and leapfrog loops are not counted).
+    fn nonlinear_seconds_per_replica(&self, evals: u64) -> f64 {
+        let n = self.scene.box_.n as f64;
+        let ten_ffts = 4.5e-3 * n * n * n.log2() / (256.0 * 256.0 * 8.0);
+        let run = &self.scene.run;
+        let steps = (run.steps + run.equilibration) as f64;
+        let presample = (run.presample * (run.presample_steps + 1)) as f64;
+        ten_ffts * (steps * (1.2 * evals as f64 + 0.25) + presample * 1.2)
+    }
+
     /// The plan, as `flicker check` prints it.
     pub fn describe(&self, threads: usize) -> String {
         let s = &self.scene;
@@ -1030,10 +1057,19 @@ impl Plan {
         }
         let mem = memory_estimate(s, self.model.components().len(), threads);
         let updates = self.mode_updates_per_replica() as f64 * run.replicas as f64;
+        let time = match self.force_evals_per_step() {
+            None => format!(
+                "about {:.1} s at 1e8 per second per thread on {threads} threads",
+                updates / 1e8 / threads as f64
+            ),
+            Some(k) => format!(
+                "at least about {:.1} s on {threads} threads: {k} force evaluation(s) per step of 10 FFTs each, taken as 4.5 ms for 256x256 (measured on the development machine) scaled as n^2 log n; measured runs took 1 - 2.5x that",
+                self.nonlinear_seconds_per_replica(k) * run.replicas as f64
+                    / threads.min(run.replicas as usize).max(1) as f64
+            ),
+        };
         out += &format!(
-            "cost: {:.3e} mode-updates in all (about {:.1} s at 1e8 per second per thread on {threads} threads); memory about {:.1} MiB\n",
-            updates,
-            updates / 1e8 / threads as f64,
+            "cost: {updates:.3e} mode-updates in all ({time}); memory about {:.1} MiB\n",
             mem as f64 / 2f64.powi(20)
         );
         out += &format!(
