@@ -907,8 +907,10 @@ impl Plan {
     /// evaluation 1.2x its 10 FFTs, per step another 0.25x for the map and the
     /// normals (README, "Time per step vs its FFTs"); 10 FFTs of 256^2 took
     /// ~4.5e-3 s here, scaled as n^2 log n. A lower estimate: the etd2 runs of
-    /// configs/tethered-sampler-64-*.toml took 1.1x it, the hmc one 2.5x (its
-    /// slaved phonon draws and leapfrog loops are not counted).
+    /// configs/tethered-sampler-64-*.toml took 1.1x it, the hmc one 2.5x; the
+    /// host's FFT speed itself varied ~2x with its load (10 FFTs of 64^2:
+    /// 2.0e-4 and 3.75e-4 s on one day), and an hmc evaluation costs what a
+    /// bench evaluation does (7 per trajectory of 5 steps, counted by callgrind).
     fn nonlinear_seconds_per_replica(&self, evals: u64) -> f64 {
         let n = self.scene.box_.n as f64;
         let ten_ffts = 4.5e-3 * n * n * n.log2() / (256.0 * 256.0 * 8.0);
