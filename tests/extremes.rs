@@ -300,9 +300,6 @@ fn ten_million_steps_do_not_drift() {
 /// stops with exit code 1 naming step, mode and likely cause, and leaves no file.
 #[test]
 fn blow_up_mid_run_names_step_mode_and_cause_and_writes_nothing() {
-    let dir = std::env::temp_dir().join(format!("flicker-blowup-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let scene = dir.join("unstable.toml");
     let text = helfrich(
         8,
         8.0,
@@ -312,20 +309,8 @@ fn blow_up_mid_run_names_step_mode_and_cause_and_writes_nothing() {
         "steps = 100000\nreplicas = 1\nseed = 1",
         "[observe.spectrum]\nevery = 10",
     );
-    std::fs::write(&scene, text).unwrap();
-    let out = dir.join("unstable.h5");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flicker"))
-        .args([
-            "run",
-            scene.to_str().unwrap(),
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    let (code, err, left) = run_cli_in_tmp("blowup", "unstable.toml", &text);
+    assert_eq!(code, Some(1), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     for needle in [
         "grew past physical bounds",
@@ -336,12 +321,5 @@ fn blow_up_mid_run_names_step_mode_and_cause_and_writes_nothing() {
     ] {
         assert!(err.contains(needle), "missing {needle:?} in: {err}");
     }
-    assert!(!out.exists(), "a result file was written");
-    let left: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .map(|e| e.file_name())
-        .collect();
-    assert_eq!(left.len(), 1, "leftover files: {left:?}");
-    let _ = std::fs::remove_dir_all(&dir);
+    assert!(left.is_empty(), "files left besides the scene: {left:?}");
 }

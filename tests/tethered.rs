@@ -410,27 +410,12 @@ fn presampled_langevin_start_is_in_the_nonlinear_equilibrium() {
 /// cause was named, the message blamed the floating-point range.
 #[test]
 fn unstable_nonlinear_step_names_the_cause_and_writes_nothing() {
-    let dir = std::env::temp_dir().join(format!("flicker-nl-blowup-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let scene = dir.join("stiff.toml");
-    std::fs::write(
-        &scene,
+    let (code, err, left) = run_cli_in_tmp(
+        "nl-blowup",
+        "stiff.toml",
         "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 1e10\nlame_lambda = 1e10\nkT = 1.0\n\n[box]\nn = 16\nlength = 16.0\n\n[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"etd2\"\ndt = 0.02\n\n[run]\nsteps = 2000\nreplicas = 1\nseed = 1\n\n[observe.spectrum]\nevery = 10\n",
-    )
-    .unwrap();
-    let out = dir.join("stiff.h5");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flicker"))
-        .args([
-            "run",
-            scene.to_str().unwrap(),
-            "--quiet",
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    );
+    assert_eq!(code, Some(1), "{err}");
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     for needle in [
         "stiff.toml",
@@ -442,6 +427,5 @@ fn unstable_nonlinear_step_names_the_cause_and_writes_nothing() {
     ] {
         assert!(err.contains(needle), "missing {needle:?} in: {err}");
     }
-    assert!(!out.exists(), "a result file was written");
-    let _ = std::fs::remove_dir_all(&dir);
+    assert!(left.is_empty(), "a result file was written: {left:?}");
 }

@@ -200,3 +200,36 @@ pub fn stopped_sessions(
         }
     }
 }
+
+/// `flicker run --quiet` of `text`, written as `file` in a fresh temporary
+/// directory (removed afterwards), with the output beside it: the exit code,
+/// stderr, and every file left in the directory other than the scene.
+pub fn run_cli_in_tmp(tag: &str, file: &str, text: &str) -> (Option<i32>, String, Vec<String>) {
+    let dir = std::env::temp_dir().join(format!("flicker-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join(file);
+    std::fs::write(&scene, text).unwrap();
+    let out = scene.with_extension("h5");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_flicker"))
+        .args([
+            "run",
+            scene.to_str().unwrap(),
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != file)
+        .collect();
+    let _ = std::fs::remove_dir_all(&dir);
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+        left,
+    )
+}
