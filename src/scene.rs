@@ -1248,8 +1248,10 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         0
     };
     // Phonons integrated out (h-only effective model): exact for statics, so by
-    // default with the Monte Carlo samplers; Langevin schemes keep the physical
-    // kinetics of all three fields.
+    // default with the Monte Carlo samplers. With a Langevin scheme it is the
+    // adiabatic limit (phonons relax instantly to their conditional law given h,
+    // the in-plane friction -> 0), asked for by name only: by default the
+    // Langevin schemes keep the physical kinetics of all three fields.
     let phonons_integrated = if model == ModelKind::Tethered {
         let p = r.choice(
             "dynamics.phonons",
@@ -1257,11 +1259,10 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             Some("auto"),
             "",
         )?;
-        if p == "integrated" && !integrator.is_monte_carlo() {
+        if p == "integrated" && !integrator.is_monte_carlo() && friction_inplane.is_some() {
             return Err(Error::input(format!(
-                "{}: dynamics.phonons = \"integrated\" needs dynamics.integrator = \"mala\" or \"hmc\" (integrating the phonons out is exact for statics only; \"{}\" is a dynamics and keeps all three fields)",
-                r.at("dynamics.phonons"),
-                integrator.name()
+                "{}: dynamics.friction_inplane has no effect with dynamics.phonons = \"integrated\" (adiabatic phonons: they relax instantly, the limit friction_inplane -> 0); remove one of the two keys",
+                r.at("dynamics.friction_inplane")
             )));
         }
         p == "integrated" || (p == "auto" && integrator.is_monte_carlo())
@@ -1539,6 +1540,15 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         )));
     }
 
+    if dynamics.phonons_integrated
+        && !dynamics.integrator.is_monte_carlo()
+        && observe.correlation.as_ref().is_some_and(|c| c.phonons)
+    {
+        return Err(Error::input(format!(
+            "{}: observe.correlation.phonons needs phonons with a dynamics of their own: with dynamics.phonons = \"integrated\" they relax instantly (a fresh conditional draw at every observation), so their correlations have no rate to fit; use dynamics.phonons = \"explicit\"",
+            r.at("observe.correlation.phonons")
+        )));
+    }
     let mut scene = Scene {
         name: name.to_string(),
         file: r.file.to_string(),

@@ -456,9 +456,14 @@ const CASES: &[(&str, &str, &str)] = &[
         "hmc_steps_without_hmc.toml:15:",
     ),
     (
-        "phonons_integrated_etd2.toml",
-        "dynamics.phonons = \"integrated\" needs dynamics.integrator = \"mala\" or \"hmc\"",
-        "phonons_integrated_etd2.toml:15:",
+        "adiabatic_phonons_friction_inplane.toml",
+        "dynamics.friction_inplane has no effect with dynamics.phonons = \"integrated\"",
+        "adiabatic_phonons_friction_inplane.toml:15:",
+    ),
+    (
+        "adiabatic_phonons_correlation.toml",
+        "observe.correlation.phonons needs phonons with a dynamics of their own",
+        "adiabatic_phonons_correlation.toml:26:",
     ),
     (
         "phonons_bad_value.toml",

@@ -429,3 +429,67 @@ fn unstable_nonlinear_step_names_the_cause_and_writes_nothing() {
     }
     assert!(left.is_empty(), "a result file was written: {left:?}");
 }
+
+/// Adiabatic phonons (`dynamics.phonons = "integrated"` with etd2: h alone, with the
+/// force of H_eff, u drawn afresh given h at every observation) are the limit of
+/// explicit phonons whose in-plane friction goes to zero. In the nonlinear scene
+/// above (Rouse, zeta = 1): the adiabatic run samples the statics of hmc in all
+/// three spectra, and its fitted height relaxation rates agree bin by bin with an
+/// explicit run whose phonons are 20x faster (zeta_u = 0.05, at a quarter of the
+/// step: at dt = 0.0025 that run's S_hh is 2-8 % low, 8 errors). Must fail, and
+/// does: the same rates against explicit phonons 5x slower (zeta_u = 5, whose
+/// slaved strain lags the heights and stretches their decay: rates 5-25 % lower).
+#[test]
+fn adiabatic_phonons_are_the_limit_of_fast_phonons() {
+    let langevin = |dynamics: &str, every: u64, steps: u64, replicas: u64, seed: u64| {
+        let text = tethered(
+            1.0,
+            10.0,
+            &format!("integrator = \"etd2\"\n{dynamics}"),
+            &format!(
+                "steps = {steps}\nequilibration = {}\nreplicas = {replicas}\nseed = {seed}",
+                5 * every * 100
+            ),
+            &format!(
+                "[observe.spectrum]\nevery = {every}\nbins = 8\n\n[observe.correlation]\nevery = {every}\nmax_lag = 100"
+            ),
+        );
+        let p = plan(&text, &[]);
+        (run_plan(&p), p.describe(1))
+    };
+    let (adiabatic, text) = langevin("dt = 0.0025\nphonons = \"integrated\"", 4, 40000, 8, 71);
+    assert!(text.contains("adiabatic phonons"), "{text}");
+    let (fast, _) = langevin("dt = 0.000625\nfriction_inplane = 0.05", 16, 120000, 4, 72);
+    let (slow, _) = langevin("dt = 0.0025\nfriction_inplane = 5.0", 4, 40000, 4, 73);
+    let hmc = run(
+        &tethered(
+            1.0,
+            10.0,
+            "integrator = \"hmc\"\ndt = 0.4\nhmc_steps = 4",
+            "steps = 5000\nequilibration = 200\nreplicas = 4\nseed = 74",
+            "[observe.spectrum]\nevery = 1\nbins = 8",
+        ),
+        &[],
+    );
+    let (sa, sh) = (section(&adiabatic, "spectrum"), section(&hmc, "spectrum"));
+    for name in ["S", "phonon_L", "phonon_T"] {
+        assert_consistent(
+            &zdiff(sa, sh, name),
+            &format!("adiabatic etd2 vs hmc: {name}"),
+        );
+    }
+    let ca = section(&adiabatic, "correlation");
+    // Bins that decay within one lag have no rate (NaN): compare the fitted ones.
+    let rates = |other: &[flicker::observe::Section]| -> Vec<f64> {
+        let z = zdiff(ca, section(other, "correlation"), "rate");
+        z.into_iter().filter(|z| z.is_finite()).collect()
+    };
+    assert_consistent(
+        &rates(&fast),
+        "adiabatic vs explicit fast phonons (zeta_u = 0.05): height rates",
+    );
+    assert_inconsistent(
+        &rates(&slow),
+        "adiabatic vs explicit slow phonons (zeta_u = 5): height rates",
+    );
+}

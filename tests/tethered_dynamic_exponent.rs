@@ -189,15 +189,36 @@ fn harmonic_phonon_exponent_is_one_for_zimm_and_two_for_rouse() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The anomalous 32^2 Zimm sheet (configs/tethered-anomalous-*.toml): an HMC
-/// statics run for eta_b and Gamma_1, then 8 replicas x t = 2000 of etd2 from a
-/// presampled start; lags of 1 up to t = 200 cover the q_min bin's window.
-/// Ignored by default (about 300 s CPU). Run with
+/// The anomalous 32^2 sheet (configs/tethered-anomalous-*.toml): an HMC statics
+/// run for eta_b and Gamma_1, then 8 replicas x t = 2000 of etd2 from a presampled
+/// start. `dynamics` is the [dynamics] body before the integrator; `lags` the
+/// correlation cadence and length. Zimm: lags of 1 up to t = 200 cover the q_min
+/// bin's window. Ignored by default (about 300 s CPU). Run with
 /// `cargo test --test suite tethered_dynamic_exponent:: -- --ignored --nocapture`.
-fn anomalous_dynamics(statics: &str) -> String {
+fn anomalous_dynamics_with(
+    dynamics: &str,
+    dt: f64,
+    steps: u64,
+    lags: (u64, u64),
+    seed: u64,
+    statics: &str,
+) -> String {
     format!(
-        "{}[dynamics]\nkinetics = \"zimm\"\nviscosity = 1.0\nintegrator = \"etd2\"\ndt = 0.02\n\n[run]\nsteps = 100000\nequilibration = 100\npresample = 200\npresample_dt = 0.1\npresample_steps = 15\nreplicas = 8\nseed = 77\n\n[observe.correlation]\nevery = 50\nmax_lag = 200\nstatics = {statics:?}\nz_q_min = 0.19\nz_q_max = 0.89\n",
-        crate::tethered_anomalous_dynamics::SHEET
+        "{}[dynamics]\n{dynamics}\nintegrator = \"etd2\"\ndt = {dt}\n\n[run]\nsteps = {steps}\nequilibration = 100\npresample = 200\npresample_dt = 0.1\npresample_steps = 15\nreplicas = 8\nseed = {seed}\n\n[observe.correlation]\nevery = {}\nmax_lag = {}\nstatics = {statics:?}\nz_q_min = 0.19\nz_q_max = 0.89\n",
+        crate::tethered_anomalous_dynamics::SHEET,
+        lags.0,
+        lags.1
+    )
+}
+
+fn anomalous_dynamics(statics: &str) -> String {
+    anomalous_dynamics_with(
+        "kinetics = \"zimm\"\nviscosity = 1.0",
+        0.02,
+        100000,
+        (50, 200),
+        77,
+        statics,
     )
 }
 
@@ -254,6 +275,53 @@ fn anomalous_dynamic_exponent_gives_frey_nelson_alpha() {
             );
         }
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Rouse kinetics with adiabatic phonons (`dynamics.phonons = "integrated"`, docs/tethered.md,
+/// "Dynamic exponent"): the same 32^2 sheet, dt = 0.005, lags of 0.5 up to t = 180 (the
+/// q_min bin's window does not fit; 11 bins from |q| = 0.28 do). With explicit phonons
+/// (friction_inplane = friction) z is 0.06-0.08 below 4 - eta_b in every box; with the phonons
+/// relaxing instantly it is Frey–Nelson's. Pass: alpha = (2 - eta_b)/z within 4 errors of
+/// (2 - eta_b)/(4 - eta_b) at the run's own eta_b, z within 4 errors of the first cumulant's.
+/// Must fail, and does: z against the harmonic Rouse 4, alpha against the harmonic 1/2.
+/// Ignored (about 650 s CPU with the statics).
+#[test]
+#[ignore]
+fn anomalous_rouse_alpha_with_adiabatic_phonons_is_frey_nelsons() {
+    let dir = std::env::temp_dir().join(format!("flicker-tdynra-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let h5 = run_statics(&dir, &crate::tethered_anomalous_dynamics::statics_scene());
+    let text = anomalous_dynamics_with(
+        "kinetics = \"rouse\"\nfriction = 1.0\nphonons = \"integrated\"",
+        0.005,
+        400000,
+        (100, 360),
+        78,
+        h5.to_str().unwrap(),
+    );
+    let secs = run(&text, &[]);
+    let s = section(&secs, "correlation");
+    let (z, ze, zp) = exponents(s);
+    let (a, ae) = (
+        one(data(s, "alpha_scaling")),
+        one(data(s, "alpha_scaling_err")),
+    );
+    let fnl = data(s, "alpha_frey_nelson");
+    eprintln!(
+        "Rouse, adiabatic phonons: z = {z:.4} +- {ze:.4} (prediction {zp:.4}); alpha = {a:.4} +- {ae:.4}, Frey–Nelson {:.4} at this eta_b, {:.4} at 0.821",
+        fnl[0], fnl[1]
+    );
+    assert!(
+        ((z - zp) / ze).abs() < 4.0,
+        "z against the first cumulant's"
+    );
+    assert!(((a - fnl[0]) / ae).abs() < 4.0, "alpha against Frey–Nelson");
+    assert!(
+        ((z - 4.0) / ze).abs() > 4.0,
+        "must fail: z against harmonic 4"
+    );
+    assert!(((a - 0.5) / ae).abs() > 4.0, "must fail: alpha against 1/2");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -252,13 +252,17 @@ impl Model for Tethered {
                 "thermal wave number q_th = sqrt(3 kT Y/(16 pi kappa^2)) = {:.4e} (anomalous elasticity for q << q_th; one loop kappa_R = kappa + 3 kT Y/(16 pi kappa q^2) for q >> q_th)",
                 q_thermal(self.kappa, self.mu, self.lambda, self.kt)
             ),
-            if self.phonons_integrated {
+            if self.phonons_integrated && self.accelerated {
                 "phonons integrated out exactly (static scene sampled by mala/hmc: given h, u is Gaussian, so h alone samples exp(-H_eff/kT) with H_eff = (kappa/2)(lap h)^2 + (Y/2)(P^T A)^2); u_L, u_T drawn exactly from their conditional law at every observation; zero-stress frame".into()
+            } else if self.phonons_integrated {
+                "adiabatic phonons (dynamics.phonons = \"integrated\" with a Langevin scheme): h alone evolves with the force of H_eff = (kappa/2)(lap h)^2 + (Y/2)(P^T A)^2, the limit of phonons that relax instantly to their conditional law given h (in-plane friction -> 0); u_L, u_T drawn afresh from that law at every observation; zero-stress frame".into()
             } else {
                 "fields h, u_L, u_T all evolved (phonons explicit, not integrated out: the scene's integrator is a dynamics, or dynamics.phonons = \"explicit\"); zero-stress frame (the homogeneous strain relaxes)".into()
             },
             if self.accelerated {
                 "mobility: Fourier-accelerated Lambda = 1/E_harmonic(q) for every field (statics only: every harmonic rate is 1, dt in those units)".into()
+            } else if self.phonons_integrated {
+                "mobility: the scene's kinetics for h (normal); the phonons have none, they follow h instantly".into()
             } else {
                 "mobility: the scene's kinetics (h normal, u_L longitudinal, u_T transverse)".into()
             },
