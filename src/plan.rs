@@ -935,11 +935,19 @@ impl Plan {
         }
         out += &format!("  kinetics: {}\n", self.kinetics.describe());
         let names = self.model.components();
-        let evolved: Vec<&str> = self
-            .ops
-            .iter()
-            .flat_map(|o| o.comps.iter().map(|&c| names[c]))
-            .collect();
+        // Phonons integrated out: the integrator steps the first block (h) alone.
+        let stepped = if self.scene.dynamics.phonons_integrated {
+            1
+        } else {
+            self.ops.len()
+        };
+        let comps = |ops: &[BlockOps]| -> Vec<&str> {
+            ops.iter()
+                .flat_map(|o| o.comps.iter().map(|&c| names[c]))
+                .collect()
+        };
+        let evolved = comps(&self.ops[..stepped]);
+        let drawn_given_h = comps(&self.ops[stepped..]);
         let slaved: Vec<&str> = self
             .model
             .slaved()
@@ -947,12 +955,20 @@ impl Plan {
             .map(|sl| names[sl.component])
             .collect();
         out += &format!(
-            "fields evolved: {}{} on a {}x{} grid, L = {:.4e}: {} independent Fourier modes ({} complex, {} real Nyquist), q = 0 pinned\n",
+            "fields evolved: {}{}{} on a {}x{} grid, L = {:.4e}: {} independent Fourier modes ({} complex, {} real Nyquist), q = 0 pinned\n",
             evolved.join(", "),
             if slaved.is_empty() {
                 String::new()
             } else {
                 format!(" (slaved, drawn at observations: {})", slaved.join(", "))
+            },
+            if drawn_given_h.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " (integrated out, drawn given h at every observation: {})",
+                    drawn_given_h.join(", ")
+                )
             },
             ms.n,
             ms.n,

@@ -98,15 +98,9 @@ impl ObserverSpec for SamplerSpec {
         SeriesSet::new(1, &[16], 1 << 16)
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
-        let mut sec = Section::new("sampler");
-        let (m, e) = series.parts[0].mean_err();
-        let (rate, err) = (m[0], e[0]);
+        let (mut sec, rate, err) = acceptance_section("sampler", series);
         let moves = series.n_samples() * self.every;
-        sec.attrs.push(("acceptance".into(), rate));
-        sec.attrs.push(("acceptance_err".into(), err));
         sec.attrs.push(("proposed".into(), moves as f64));
-        sec.datasets
-            .push(("acceptance".into(), Data::F64(vec![rate, err])));
         sec.string_attrs
             .push(("sampler".into(), self.sampler.to_string()));
         sec.report = format!(
@@ -158,18 +152,12 @@ impl ObserverSpec for PresampleSpec {
         SeriesSet::new(1, &[1], 1 << 16)
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
-        let mut sec = Section::new("presample");
-        let (m, e) = series.parts[0].mean_err();
-        let (rate, err) = (m[0], e[0]);
+        let (mut sec, rate, err) = acceptance_section("presample", series);
         let replicas = series.n_samples();
-        sec.attrs.push(("acceptance".into(), rate));
-        sec.attrs.push(("acceptance_err".into(), err));
         sec.attrs
             .push(("trajectories".into(), self.trajectories as f64));
         sec.attrs.push(("dt".into(), self.dt));
         sec.attrs.push(("steps".into(), self.steps as f64));
-        sec.datasets
-            .push(("acceptance".into(), Data::F64(vec![rate, err])));
         sec.report = format!(
             "Presampling: {} hmc trajectories of {} x {:e} per replica accepted {rate:.4} +- {err:.1e} (over {replicas} replicas)\n",
             self.trajectories, self.steps, self.dt
@@ -188,4 +176,17 @@ impl ObserverSpec for PresampleSpec {
             self.trajectories, self.steps, self.dt
         )
     }
+}
+
+/// The group `name` with the mean acceptance of the series and its error, as
+/// attributes and as the dataset `acceptance` = [rate, err]; (section, rate, err).
+fn acceptance_section(name: &str, series: &SeriesSet) -> (Section, f64, f64) {
+    let mut sec = Section::new(name);
+    let (m, e) = series.parts[0].mean_err();
+    let (rate, err) = (m[0], e[0]);
+    sec.attrs.push(("acceptance".into(), rate));
+    sec.attrs.push(("acceptance_err".into(), err));
+    sec.datasets
+        .push(("acceptance".into(), Data::F64(vec![rate, err])));
+    (sec, rate, err)
 }
