@@ -223,11 +223,13 @@ impl Plan {
             let x = stiffest.0 * dt;
             if dt >= dt_max && !scene.dynamics.allow_unstable {
                 return Err(Error::input(format!(
-                    "{}: dynamics.dt = {dt:e} is beyond the stability limit of {}: the stiffest mode k = {:?} (|q| = {:.4e}) has rate*dt = {x:.4e}; the largest stable dt is {dt_max:.6e} (or use integrator = \"exact\", or set dynamics.allow_unstable = true to see it blow up)",
+                    "{}: dynamics.dt = {dt:e} is beyond the stability limit of {}: the stiffest mode k = {:?} (|q| = {:.4e}) has rate*dt = {x:.4e}; the largest stable dt is {dt_max:.6e} (or use integrator = \"{}\", or set dynamics.allow_unstable = true to see it blow up)",
                     scene.file,
                     kind.name(),
                     ms.k[stiffest.1],
-                    ms.q[stiffest.1]
+                    ms.q[stiffest.1],
+                    // The exponential integrators are exact for the harmonic part.
+                    if nonlinear.is_some() { "etd2" } else { "exact" }
                 )));
             }
             if dt >= dt_max {

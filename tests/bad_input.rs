@@ -419,6 +419,11 @@ const CASES: &[(&str, &str, &str)] = &[
         "dynamics.dt",
         "the largest stable dt is 9.227521e-3",
     ),
+    (
+        "tethered_heun_unstable.toml",
+        "dynamics.dt",
+        "or use integrator = \"etd2\"",
+    ),
     // the tethered model
     (
         "tethered_lambda_unstable.toml",

@@ -222,6 +222,38 @@ fn anomalous_dynamics(statics: &str) -> String {
     )
 }
 
+/// z within 4 errors of the first cumulant's and alpha = (2 - eta_b)/z within 4 errors
+/// of Frey–Nelson's at the run's own eta_b; must fail: z against the harmonic value
+/// `z_harmonic`, alpha against `alpha_harmonic`.
+fn assert_frey_nelson_alpha(label: &str, s: &Section, z_harmonic: f64, alpha_harmonic: f64) {
+    let (z, ze, zp) = exponents(s);
+    let (a, ae) = (
+        one(data(s, "alpha_scaling")),
+        one(data(s, "alpha_scaling_err")),
+    );
+    let fnl = data(s, "alpha_frey_nelson");
+    eprintln!(
+        "{label}: z = {z:.4} +- {ze:.4} (prediction {zp:.4}); alpha = {a:.4} +- {ae:.4}, Frey–Nelson {:.4} at this eta_b, {:.4} at 0.821",
+        fnl[0], fnl[1]
+    );
+    assert!(
+        ((z - zp) / ze).abs() < 4.0,
+        "{label}: z against the first cumulant's"
+    );
+    assert!(
+        ((a - fnl[0]) / ae).abs() < 4.0,
+        "{label}: alpha against Frey–Nelson"
+    );
+    assert!(
+        ((z - z_harmonic) / ze).abs() > 4.0,
+        "{label}: must fail: z against harmonic {z_harmonic}"
+    );
+    assert!(
+        ((a - alpha_harmonic) / ae).abs() > 4.0,
+        "{label}: must fail: alpha against harmonic {alpha_harmonic}"
+    );
+}
+
 /// Pass: alpha = (2 - eta_b)/z within 4 errors of Frey–Nelson's (2 - eta_b)/(3 - eta_b)
 /// at the run's own eta_b, z within 4 errors of the first cumulant's, and no bin's
 /// rate above its Gamma_1 by more than 4 errors (Jensen). Must fail, and does: z
@@ -234,29 +266,7 @@ fn anomalous_dynamic_exponent_gives_frey_nelson_alpha() {
     let h5 = run_statics(&dir, &crate::tethered_anomalous_dynamics::statics_scene());
     let secs = run(&anomalous_dynamics(h5.to_str().unwrap()), &[]);
     let s = section(&secs, "correlation");
-    let (z, ze, zp) = exponents(s);
-    let (a, ae) = (
-        one(data(s, "alpha_scaling")),
-        one(data(s, "alpha_scaling_err")),
-    );
-    let fnl = data(s, "alpha_frey_nelson");
-    eprintln!(
-        "z = {z:.4} +- {ze:.4} (prediction {zp:.4}); alpha = {a:.4} +- {ae:.4}, Frey–Nelson {:.4} at this eta_b, {:.4} at 0.821",
-        fnl[0], fnl[1]
-    );
-    assert!(
-        ((z - zp) / ze).abs() < 4.0,
-        "z against the first cumulant's"
-    );
-    assert!(((a - fnl[0]) / ae).abs() < 4.0, "alpha against Frey–Nelson");
-    assert!(
-        ((z - 3.0) / ze).abs() > 4.0,
-        "must fail: z against harmonic 3"
-    );
-    assert!(
-        ((a - 2.0 / 3.0) / ae).abs() > 4.0,
-        "must fail: alpha against 2/3"
-    );
+    assert_frey_nelson_alpha("Zimm", s, 3.0, 2.0 / 3.0);
     let (rate, err, pred) = (
         data(s, "rate"),
         data(s, "rate_err"),
@@ -301,27 +311,12 @@ fn anomalous_rouse_alpha_with_adiabatic_phonons_is_frey_nelsons() {
         h5.to_str().unwrap(),
     );
     let secs = run(&text, &[]);
-    let s = section(&secs, "correlation");
-    let (z, ze, zp) = exponents(s);
-    let (a, ae) = (
-        one(data(s, "alpha_scaling")),
-        one(data(s, "alpha_scaling_err")),
+    assert_frey_nelson_alpha(
+        "Rouse, adiabatic phonons",
+        section(&secs, "correlation"),
+        4.0,
+        0.5,
     );
-    let fnl = data(s, "alpha_frey_nelson");
-    eprintln!(
-        "Rouse, adiabatic phonons: z = {z:.4} +- {ze:.4} (prediction {zp:.4}); alpha = {a:.4} +- {ae:.4}, Frey–Nelson {:.4} at this eta_b, {:.4} at 0.821",
-        fnl[0], fnl[1]
-    );
-    assert!(
-        ((z - zp) / ze).abs() < 4.0,
-        "z against the first cumulant's"
-    );
-    assert!(((a - fnl[0]) / ae).abs() < 4.0, "alpha against Frey–Nelson");
-    assert!(
-        ((z - 4.0) / ze).abs() > 4.0,
-        "must fail: z against harmonic 4"
-    );
-    assert!(((a - 0.5) / ae).abs() > 4.0, "must fail: alpha against 1/2");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
