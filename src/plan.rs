@@ -819,6 +819,22 @@ impl Plan {
             1.0
         };
         let growth_limit = 1e6 * bias.max(1.0);
+        // Now the observers are known: their histories and blocks too.
+        let mem = memory_with_observers(
+            &scene,
+            model.components().len(),
+            rayon::current_num_threads(),
+            &observers,
+        );
+        if mem as f64 > 0.8 * avail as f64 {
+            return Err(Error::input(format!(
+                "{}: this run needs about {:.1} GiB (fields, coefficients, and the observers' histories and blocks over {} replicas), more than 80% of this machine's {:.1} GiB: lower box.n, the observers' max_lag or bins, observe less often (every), or run fewer replicas per job (--replicas, then flicker merge)",
+                scene.file,
+                mem as f64 / 2f64.powi(30),
+                scene.run.replicas,
+                avail as f64 / 2f64.powi(30)
+            )));
+        }
         Ok(Plan {
             presampler,
             slaved,
@@ -1075,7 +1091,7 @@ impl Plan {
         for n in &self.notes {
             out += &format!("note: {n}\n");
         }
-        let mem = memory_estimate(s, self.model.components().len(), threads);
+        let mem = memory_with_observers(s, self.model.components().len(), threads, &self.observers);
         let updates = self.mode_updates_per_replica() as f64 * run.replicas as f64;
         let time = match self.force_evals_per_step() {
             None => format!(
@@ -1229,6 +1245,22 @@ pub fn memory_estimate(s: &Scene, components: usize, threads: usize) -> u64 {
         + lags(s.observe.msd.as_ref().map(|m| m.max_lag));
     let in_flight = (threads as u64).min(s.run.replicas).max(1);
     tables + in_flight * (comps * modes * 16 + history)
+}
+
+/// [`memory_estimate`] plus what the observers hold at once: their buffers and
+/// blocks, accumulating and pooled.
+pub fn memory_with_observers(
+    s: &Scene,
+    components: usize,
+    threads: usize,
+    observers: &[Box<dyn ObserverSpec>],
+) -> u64 {
+    let in_flight = (threads as u64).min(s.run.replicas).max(1);
+    memory_estimate(s, components, threads)
+        + observers
+            .iter()
+            .map(|o| o.run_bytes(s.run.steps, s.run.replicas, in_flight))
+            .sum::<u64>()
 }
 
 /// Physical memory in bytes (from /proc/meminfo; 16 GiB if unknown).

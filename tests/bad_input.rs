@@ -586,6 +586,14 @@ const CASES: &[(&str, &str, &str)] = &[
 /// In range, but refused for memory. See `memory_refusal` (ignored for now).
 const MEMORY_CASE: (&str, &str, &str) = ("n_memory.toml", "box.n = 60000", "GiB");
 
+/// Fields that fit, but the observers' blocks do not (refused once the observers
+/// are planned, before anything runs).
+const OBSERVER_MEMORY_CASE: (&str, &str, &str) = (
+    "observer_memory.toml",
+    "the observers' histories and blocks",
+    "GiB",
+);
+
 /// Fails with every problem found, one per line.
 fn assert_no_problems(failures: &[String]) {
     assert!(
@@ -742,9 +750,21 @@ fn memory_refusal() {
 }
 
 #[test]
+fn observer_memory_refusal() {
+    let dir = temp_dir("observer-memory");
+    let p = bad_scene_problems(OBSERVER_MEMORY_CASE, &dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(p.is_empty(), "{}", p.join("\n"));
+}
+
+#[test]
 fn corpus_is_well_formed() {
     // The table and the folder agree.
-    let listed = CASES.iter().map(|c| c.0).chain([MEMORY_CASE.0]).collect();
+    let listed = CASES
+        .iter()
+        .map(|c| c.0)
+        .chain([MEMORY_CASE.0, OBSERVER_MEMORY_CASE.0])
+        .collect();
     let files = table_matches_folder(listed, "", "CASES");
     for f in &files {
         let text = std::fs::read_to_string(scene_path(f)).unwrap();

@@ -26,6 +26,9 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static A: Counting = Counting;
 
+/// The counters are global: the tests take turns.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Peak bytes allocated while one replica runs, above what was allocated before.
 fn replica_peak(text: &str) -> (usize, usize) {
     let p = plan(text, &[]);
@@ -41,6 +44,7 @@ fn replica_peak(text: &str) -> (usize, usize) {
 #[test]
 fn a_replica_holds_at_most_six_half_spectrum_arrays() {
     // One test function: the counters are global, so the cases run one after another.
+    let _one_at_a_time = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     // `history`: arrays an observer keeps by design (the FDT window holds max_lag + 1
     // snapshots of the forced modes), on top of the state's budget of 6.
     for (label, dynamics, observe, history) in [
@@ -88,4 +92,38 @@ fn a_replica_holds_at_most_six_half_spectrum_arrays() {
             "{label}: {arrays:.2} arrays per replica"
         );
     }
+}
+
+/// `flicker check`'s memory figure counts what the observers hold (their
+/// histories and every block): measured on one replica of a correlation scene
+/// whose blocks are most of its memory, the figure is an upper bound and not a
+/// loose one. (It once counted the fields and the height's history only, and
+/// printed 14 MiB for a run that took 900 MB.)
+#[test]
+fn the_memory_figure_bounds_the_observers_blocks() {
+    let _one_at_a_time = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let text = helfrich(
+        128,
+        128.0,
+        1.0,
+        0.0,
+        "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"exact\"\ndt = 0.01",
+        "steps = 3000\nreplicas = 1\nseed = 3",
+        "[observe.correlation]\nevery = 1\nmax_lag = 40\nbins = \"distinct\"",
+    );
+    let p = plan(&text, &[]);
+    let comps = p.model.components().len();
+    let without = flicker::plan::memory_estimate(&p.scene, comps, 1);
+    let with = flicker::plan::memory_with_observers(&p.scene, comps, 1, &p.observers);
+    let (peak, _) = replica_peak(&text);
+    eprintln!("peak {peak} bytes; estimate {with} bytes, {without} without the observers");
+    assert!(peak as u64 <= with, "peak {peak} above the estimate {with}");
+    assert!(
+        peak as u64 > 3 * without,
+        "peak {peak}: the observers' blocks should dominate this scene (estimate without them {without})"
+    );
+    assert!(
+        with < 3 * peak as u64,
+        "estimate {with} more than 3x the peak {peak}"
+    );
 }

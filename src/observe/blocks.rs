@@ -206,6 +206,23 @@ impl SeriesSet {
     pub fn finish(&mut self) {
         self.parts.iter_mut().for_each(|p| p.finish());
     }
+
+    /// Bytes the blocks of an ensemble of `replicas` replicas of `samples`
+    /// samples each can hold at once: `in_flight` replicas accumulating (their
+    /// completed blocks and current block) and the pool of finished ones
+    /// (replicas are kept apart until a group fills a part's `max_blocks`, so
+    /// at most about twice that per part).
+    pub fn bytes_bound(&self, samples: u64, replicas: u64, in_flight: u64) -> u64 {
+        self.parts
+            .iter()
+            .map(|p| {
+                let per_block = p.dim as u64 + 1;
+                let blocks = samples / p.block_len.max(1) + 1;
+                let pooled = (replicas * blocks).min(2 * (p.max_blocks as u64).max(blocks));
+                8 * (in_flight * (blocks * per_block + p.dim as u64) + pooled * per_block)
+            })
+            .sum()
+    }
     pub fn merge(&mut self, other: &SeriesSet) {
         for (a, b) in self.parts.iter_mut().zip(&other.parts) {
             a.merge(b);

@@ -106,8 +106,17 @@ pub trait ObserverSpec: Send + Sync {
     fn reduce(&self, series: &SeriesSet) -> Section;
     /// Theory curves alone (`flicker theory`).
     fn theory(&self) -> Section;
-    /// Bytes one accumulator holds.
+    /// Bytes one accumulator holds besides its blocks.
     fn memory_bytes(&self) -> usize;
+    /// Bytes this observer can hold at once in a run of `replicas` replicas of
+    /// `steps` steps, `in_flight` of them at a time: the accumulators' own
+    /// buffers and every block, accumulating or pooled.
+    fn run_bytes(&self, steps: u64, replicas: u64, in_flight: u64) -> u64 {
+        in_flight * self.memory_bytes() as u64
+            + self
+                .empty()
+                .bytes_bound(steps / self.every().max(1), replicas, in_flight)
+    }
     fn describe(&self) -> String;
 }
 
