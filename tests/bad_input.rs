@@ -741,18 +741,19 @@ fn bad_scenes_exit_2_with_one_line() {
 /// Needs the memory check in `Plan::new` to run before the mode set is built
 /// (today `ModeSet::new(60000, ..)` allocates tens of GiB first and aborts).
 #[test]
-
 fn memory_refusal() {
-    let dir = temp_dir("memory");
-    let p = bad_scene_problems(MEMORY_CASE, &dir);
-    let _ = std::fs::remove_dir_all(&dir);
-    assert!(p.is_empty(), "{}", p.join("\n"));
+    assert_refused_alone(MEMORY_CASE, "memory");
 }
 
 #[test]
 fn observer_memory_refusal() {
-    let dir = temp_dir("observer-memory");
-    let p = bad_scene_problems(OBSERVER_MEMORY_CASE, &dir);
+    assert_refused_alone(OBSERVER_MEMORY_CASE, "observer-memory");
+}
+
+/// One bad scene, in its own output folder, refused by `check` and `run`.
+fn assert_refused_alone(case: (&str, &str, &str), tag: &str) {
+    let dir = temp_dir(tag);
+    let p = bad_scene_problems(case, &dir);
     let _ = std::fs::remove_dir_all(&dir);
     assert!(p.is_empty(), "{}", p.join("\n"));
 }
