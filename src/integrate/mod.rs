@@ -245,7 +245,16 @@ const CHUNK: usize = 128;
 /// scaled by its B (an equilibrium draw, in place).
 #[inline(always)]
 fn scale_pairs(z: &mut [f64], b: &[f64]) {
-    for (z, &bb) in z.chunks_exact_mut(2).zip(b) {
+    // Four modes at a time, b spread to (b0 b0 b1 b1 b2 b2 b3 b3): two
+    // permutes instead of the generic interleave LLVM emits pair by pair.
+    let mut zs = z.chunks_exact_mut(8);
+    let mut bs = b.chunks_exact(4);
+    for (z, b) in (&mut zs).zip(&mut bs) {
+        for (z, bb) in z.iter_mut().zip(spread4(b)) {
+            *z *= bb;
+        }
+    }
+    for (z, &bb) in zs.into_remainder().chunks_exact_mut(2).zip(bs.remainder()) {
         z[0] *= bb;
         z[1] *= bb;
     }
@@ -269,6 +278,12 @@ fn affine_1x1(x: &mut [Complex64], d: &[f64], b: &[f64], zn: &[f64], zero: bool)
         z.re = z.re * dd + bb * zn[0];
         z.im = z.im * dd + bb * zn[1];
     }
+}
+
+/// (b0 b0 b1 b1 b2 b2 b3 b3) from four values: one per real and imaginary part.
+#[inline(always)]
+fn spread4(b: &[f64]) -> [f64; 8] {
+    [b[0], b[0], b[1], b[1], b[2], b[2], b[3], b[3]]
 }
 
 /// The affine map x <- D x + B z of one block over one interval, with what the
