@@ -10,7 +10,7 @@
 //! number and the 2/3-rule disc radius q_disc = (n/3)(2 pi/L) where the coupling
 //! stops. Scenes with fewer than 3 distinct |q| in that range get no fit.
 
-use super::{Accumulator, Data, ObserverSpec, Section, SeriesSet};
+use super::{Accumulator, Data, ObserverSpec, Section, SeriesSet, SeriesShape};
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
 use crate::grid::ModeSet;
@@ -136,8 +136,12 @@ impl ObserverSpec for AnomalousSpec {
             buf: vec![0.0; self.q.len()],
         })
     }
-    fn empty(&self) -> SeriesSet {
-        SeriesSet::new(self.q.len(), &[self.block_len], super::BLOCK_BUDGET)
+    fn shapes(&self) -> Vec<SeriesShape> {
+        vec![SeriesShape::new(
+            self.q.len(),
+            &[self.block_len],
+            super::BLOCK_BUDGET,
+        )]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let p = &series.parts[0];

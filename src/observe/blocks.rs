@@ -180,6 +180,62 @@ impl BlockedSeries {
     }
 }
 
+/// What a [`SeriesSet`] will hold, without its buffers: `dim` numbers per
+/// sample in each of `lens.len()` parts, part i in blocks of `lens[i]` samples,
+/// the blocks kept by all parts together bounded by about `budget` numbers. The
+/// memory estimate of a plan counts from it without allocating anything.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeriesShape {
+    pub dim: usize,
+    pub lens: Vec<u64>,
+    pub budget: usize,
+}
+
+impl SeriesShape {
+    pub fn new(dim: usize, lens: &[u64], budget: usize) -> Self {
+        SeriesShape {
+            dim,
+            lens: lens.to_vec(),
+            budget,
+        }
+    }
+    /// Blocks each part keeps at most after merging.
+    fn max_blocks(&self) -> usize {
+        (self.budget / (self.dim * self.lens.len()).max(1)).clamp(64, MAX_BLOCKS)
+    }
+    /// The empty series set of this shape.
+    pub fn build(&self) -> SeriesSet {
+        let max_blocks = self.max_blocks();
+        let parts = self
+            .lens
+            .iter()
+            .map(|&l| {
+                let mut s = BlockedSeries::new(self.dim, l);
+                s.max_blocks = max_blocks;
+                s
+            })
+            .collect();
+        SeriesSet { parts }
+    }
+    /// Bytes the blocks of an ensemble of `replicas` replicas of `samples`
+    /// samples each can hold at once: `in_flight` replicas accumulating (their
+    /// completed blocks and current block) and the pool of finished ones
+    /// (replicas are kept apart until a group fills a part's `max_blocks`, so
+    /// at most about twice that per part).
+    pub fn bytes_bound(&self, samples: u64, replicas: u64, in_flight: u64) -> u64 {
+        let (dim, max_blocks) = (self.dim as u64, self.max_blocks() as u64);
+        self.lens
+            .iter()
+            .map(|&l| {
+                let per_block = dim + 1;
+                let blocks = samples / l.max(1) + 1;
+                let pooled = (replicas * blocks).min(2 * max_blocks.max(blocks));
+                8 * (in_flight * (blocks * per_block + dim) + pooled * per_block)
+            })
+            .sum()
+    }
+}
+
 /// One [`BlockedSeries`] per bin, each with the block length its own correlation
 /// time needs: fast bins get many short blocks, slow bins fewer long ones.
 #[derive(Clone, Debug, PartialEq)]
@@ -191,38 +247,18 @@ impl SeriesSet {
     /// `dim` numbers per sample in every part; `lens[i]` is part i's block length;
     /// `budget` bounds the numbers kept in all parts' blocks together.
     pub fn new(dim: usize, lens: &[u64], budget: usize) -> Self {
-        let per_part = budget / (dim * lens.len()).max(1);
-        let max_blocks = per_part.clamp(64, MAX_BLOCKS);
-        let parts = lens
-            .iter()
-            .map(|&l| {
-                let mut s = BlockedSeries::new(dim, l);
-                s.max_blocks = max_blocks;
-                s
-            })
-            .collect();
-        SeriesSet { parts }
+        SeriesShape::new(dim, lens, budget).build()
+    }
+    /// The parts of several shapes, in order.
+    pub fn from_shapes(shapes: &[SeriesShape]) -> Self {
+        SeriesSet {
+            parts: shapes.iter().flat_map(|s| s.build().parts).collect(),
+        }
     }
     pub fn finish(&mut self) {
         self.parts.iter_mut().for_each(|p| p.finish());
     }
 
-    /// Bytes the blocks of an ensemble of `replicas` replicas of `samples`
-    /// samples each can hold at once: `in_flight` replicas accumulating (their
-    /// completed blocks and current block) and the pool of finished ones
-    /// (replicas are kept apart until a group fills a part's `max_blocks`, so
-    /// at most about twice that per part).
-    pub fn bytes_bound(&self, samples: u64, replicas: u64, in_flight: u64) -> u64 {
-        self.parts
-            .iter()
-            .map(|p| {
-                let per_block = p.dim as u64 + 1;
-                let blocks = samples / p.block_len.max(1) + 1;
-                let pooled = (replicas * blocks).min(2 * (p.max_blocks as u64).max(blocks));
-                8 * (in_flight * (blocks * per_block + p.dim as u64) + pooled * per_block)
-            })
-            .sum()
-    }
     pub fn merge(&mut self, other: &SeriesSet) {
         for (a, b) in self.parts.iter_mut().zip(&other.parts) {
             a.merge(b);

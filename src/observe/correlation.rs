@@ -4,8 +4,8 @@
 //! for a coupled 2x2 block, both of its eigen-rates.
 
 use super::{
-    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, bin_factors, block_len_for,
-    fit_rate, rows_to_show, weighted_line, z_stats,
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, SeriesShape, bin_factors,
+    block_len_for, fit_rate, rows_to_show, weighted_line, z_stats,
 };
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
@@ -671,12 +671,12 @@ impl ObserverSpec for CorrelationSpec {
             buf: vec![0.0; self.bins.len() * self.pairs.len() * self.lags()],
         })
     }
-    fn empty(&self) -> SeriesSet {
-        SeriesSet::new(
+    fn shapes(&self) -> Vec<SeriesShape> {
+        vec![SeriesShape::new(
             self.pairs.len() * self.lags(),
             &self.block_len,
             BLOCK_BUDGET,
-        )
+        )]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let nl = self.lags();

@@ -12,7 +12,9 @@
 //! Delta sum_{|l|<N} (1 - |l|/N) A C(q, |l| Delta) cos(w_k l Delta), with C(q,t) the
 //! model's closed form: no leakage or aliasing bias between the two.
 
-use super::{Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for};
+use super::{
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, SeriesShape, block_len_for,
+};
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
 use crate::grid::ModeSet;
@@ -222,8 +224,12 @@ impl ObserverSpec for FlickerSpec {
             row: vec![0.0; 2 * self.nf()],
         })
     }
-    fn empty(&self) -> SeriesSet {
-        SeriesSet::new(2 * self.nf(), &[self.block_len], BLOCK_BUDGET)
+    fn shapes(&self) -> Vec<SeriesShape> {
+        vec![SeriesShape::new(
+            2 * self.nf(),
+            &[self.block_len],
+            BLOCK_BUDGET,
+        )]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let nf = self.nf();

@@ -18,7 +18,7 @@ pub mod spectrum;
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
 use crate::integrate::Fields;
-pub use blocks::{BlockedSeries, Pool, PoolItem, SeriesSet};
+pub use blocks::{BlockedSeries, Pool, PoolItem, SeriesSet, SeriesShape};
 
 /// A dataset's values.
 #[derive(Clone, Debug, PartialEq)]
@@ -101,8 +101,12 @@ pub trait ObserverSpec: Send + Sync {
     /// being independent equilibrium draws.
     fn needs_dynamics(&self) -> bool;
     fn start(&self) -> Box<dyn Accumulator + '_>;
-    /// An empty series set of the right shape, to merge replicas into.
-    fn empty(&self) -> SeriesSet;
+    /// The shape of this observer's series set, part by part.
+    fn shapes(&self) -> Vec<SeriesShape>;
+    /// An empty series set of that shape, to merge replicas into.
+    fn empty(&self) -> SeriesSet {
+        SeriesSet::from_shapes(&self.shapes())
+    }
     fn reduce(&self, series: &SeriesSet) -> Section;
     /// Theory curves alone (`flicker theory`).
     fn theory(&self) -> Section;
@@ -112,10 +116,13 @@ pub trait ObserverSpec: Send + Sync {
     /// `steps` steps, `in_flight` of them at a time: the accumulators' own
     /// buffers and every block, accumulating or pooled.
     fn run_bytes(&self, steps: u64, replicas: u64, in_flight: u64) -> u64 {
+        let samples = steps / self.every().max(1);
         in_flight * self.memory_bytes() as u64
             + self
-                .empty()
-                .bytes_bound(steps / self.every().max(1), replicas, in_flight)
+                .shapes()
+                .iter()
+                .map(|s| s.bytes_bound(samples, replicas, in_flight))
+                .sum::<u64>()
     }
     fn describe(&self) -> String;
 }

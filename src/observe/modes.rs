@@ -3,7 +3,7 @@
 //! rate(q) from the time correlation, measured by the shared spectrum and
 //! correlation observers, each at its own cadence, and written side by side.
 
-use super::{Accumulator, Data, ObserverSpec, Section, SeriesSet};
+use super::{Accumulator, Data, ObserverSpec, Section, SeriesSet, SeriesShape};
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
 use crate::integrate::Fields;
@@ -26,7 +26,10 @@ impl ModeSpec {
     pub fn new(group: &str, parts: Vec<Box<dyn ObserverSpec>>) -> Self {
         assert!(!parts.is_empty());
         let every = parts.iter().map(|p| p.every()).fold(0, gcd);
-        let widths = parts.iter().map(|p| p.empty().parts.len()).collect();
+        let widths = parts
+            .iter()
+            .map(|p| p.shapes().iter().map(|s| s.lens.len()).sum())
+            .collect();
         ModeSpec {
             group: group.into(),
             parts,
@@ -145,12 +148,8 @@ impl ObserverSpec for ModeSpec {
             count: 0,
         })
     }
-    fn empty(&self) -> SeriesSet {
-        let mut parts = Vec::new();
-        for p in &self.parts {
-            parts.extend(p.empty().parts);
-        }
-        SeriesSet { parts }
+    fn shapes(&self) -> Vec<SeriesShape> {
+        self.parts.iter().flat_map(|p| p.shapes()).collect()
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let secs = self

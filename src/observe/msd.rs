@@ -4,7 +4,8 @@
 //! over the full plane, so no FFT is needed.
 
 use super::{
-    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, SeriesShape, block_len_for,
+    rows_to_show,
 };
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
@@ -197,8 +198,12 @@ impl ObserverSpec for MsdSpec {
             buf: vec![0.0; self.lags()],
         })
     }
-    fn empty(&self) -> SeriesSet {
-        SeriesSet::new(self.lags(), &[self.block_len], BLOCK_BUDGET)
+    fn shapes(&self) -> Vec<SeriesShape> {
+        vec![SeriesShape::new(
+            self.lags(),
+            &[self.block_len],
+            BLOCK_BUDGET,
+        )]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let (dh2, err) = series.parts[0].mean_err();

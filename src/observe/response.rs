@@ -13,7 +13,8 @@
 //! nonlinear force.
 
 use super::{
-    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, SeriesShape, block_len_for,
+    rows_to_show,
 };
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
@@ -290,13 +291,12 @@ impl ObserverSpec for ResponseSpec {
             buf: vec![0.0; dim],
         })
     }
-    fn empty(&self) -> SeriesSet {
+    fn shapes(&self) -> Vec<SeriesShape> {
         let dim = self.forced_bins.len() * self.lags();
-        let r = SeriesSet::new(dim, &[self.block_len_r], BLOCK_BUDGET / 2);
-        let c = SeriesSet::new(dim, &[self.block_len_c], BLOCK_BUDGET / 2);
-        SeriesSet {
-            parts: r.parts.into_iter().chain(c.parts).collect(),
-        }
+        vec![
+            SeriesShape::new(dim, &[self.block_len_r], BLOCK_BUDGET / 2),
+            SeriesShape::new(dim, &[self.block_len_c], BLOCK_BUDGET / 2),
+        ]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let nl = self.lags();

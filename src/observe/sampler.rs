@@ -8,7 +8,7 @@
 //! were accepted; the observer shares the spectrum's cadence, so every sample
 //! covers the same number of moves and the mean is the overall acceptance rate.
 
-use super::{Accumulator, Data, ObserverSpec, Section, SeriesSet};
+use super::{Accumulator, Data, ObserverSpec, Section, SeriesSet, SeriesShape};
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
 use crate::integrate::Fields;
@@ -92,10 +92,10 @@ impl ObserverSpec for SamplerSpec {
     fn start(&self) -> Box<dyn Accumulator + '_> {
         Box::new(AcceptanceAcc::new(self.empty(), false))
     }
-    fn empty(&self) -> SeriesSet {
+    fn shapes(&self) -> Vec<SeriesShape> {
         // Acceptance fractions of successive intervals are nearly independent:
         // blocks of 16 observations are ample.
-        SeriesSet::new(1, &[16], 1 << 16)
+        vec![SeriesShape::new(1, &[16], 1 << 16)]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let (mut sec, rate, err) = acceptance_section("sampler", series);
@@ -147,9 +147,9 @@ impl ObserverSpec for PresampleSpec {
     fn start(&self) -> Box<dyn Accumulator + '_> {
         Box::new(AcceptanceAcc::new(self.empty(), true))
     }
-    fn empty(&self) -> SeriesSet {
+    fn shapes(&self) -> Vec<SeriesShape> {
         // One sample per replica; replicas are independent.
-        SeriesSet::new(1, &[1], 1 << 16)
+        vec![SeriesShape::new(1, &[1], 1 << 16)]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let (mut sec, rate, err) = acceptance_section("presample", series);

@@ -11,7 +11,8 @@
 
 use super::msd::{Window, displacement};
 use super::{
-    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, block_len_for, rows_to_show,
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, SeriesShape, block_len_for,
+    rows_to_show,
 };
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
@@ -435,12 +436,12 @@ impl ObserverSpec for ScatteringSpec {
             buf: vec![0.0; (nk + 1) * nl],
         })
     }
-    fn empty(&self) -> SeriesSet {
-        SeriesSet::new(
+    fn shapes(&self) -> Vec<SeriesShape> {
+        vec![SeriesShape::new(
             (self.k.len() + 1) * self.lags(),
             &[self.block_len],
             BLOCK_BUDGET,
-        )
+        )]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let nl = self.lags();

@@ -2,8 +2,8 @@
 //! channel the model declares (director spectra), each a sum of <x_a x_b^*>/A.
 
 use super::{
-    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, bin_factors, block_len_for,
-    rows_to_show, z_stats,
+    Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, SeriesShape, bin_factors,
+    block_len_for, rows_to_show, z_stats,
 };
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
@@ -171,8 +171,12 @@ impl ObserverSpec for SpectrumSpec {
             buf: vec![0.0; self.bins.len() * self.channels.len()],
         })
     }
-    fn empty(&self) -> SeriesSet {
-        SeriesSet::new(self.channels.len(), &self.block_len, BLOCK_BUDGET)
+    fn shapes(&self) -> Vec<SeriesShape> {
+        vec![SeriesShape::new(
+            self.channels.len(),
+            &self.block_len,
+            BLOCK_BUDGET,
+        )]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let nch = self.channels.len();
