@@ -244,11 +244,6 @@ pub struct SeriesSet {
 }
 
 impl SeriesSet {
-    /// `dim` numbers per sample in every part; `lens[i]` is part i's block length;
-    /// `budget` bounds the numbers kept in all parts' blocks together.
-    pub fn new(dim: usize, lens: &[u64], budget: usize) -> Self {
-        SeriesShape::new(dim, lens, budget).build()
-    }
     /// The parts of several shapes, in order.
     pub fn from_shapes(shapes: &[SeriesShape]) -> Self {
         SeriesSet {
