@@ -177,6 +177,30 @@ impl Binning {
             .map(|mm| mm.iter().map(|&m| f(m as usize)).sum::<f64>() / mm.len() as f64)
             .collect()
     }
+
+    /// Per bin, its distinct |q| as (a member mode, that |q|'s share of the
+    /// bin's packed modes): [`Binning::average`] of a quantity that depends on
+    /// the mode through |q| only is sum share * f(mode), one call per |q|.
+    pub fn q_shares(&self, ms: &ModeSet) -> Vec<Vec<(usize, f64)>> {
+        self.members
+            .iter()
+            .map(|mm| {
+                let mut by_k2: Vec<(i64, u32)> =
+                    mm.iter().map(|&m| (ms.k2(m as usize), m)).collect();
+                by_k2.sort_unstable();
+                let mut out: Vec<(usize, f64)> = Vec::new();
+                let mut last = None;
+                for (k2, m) in by_k2 {
+                    if last != Some(k2) {
+                        out.push((m as usize, 0.0));
+                        last = Some(k2);
+                    }
+                    out.last_mut().expect("pushed above").1 += 1.0 / mm.len() as f64;
+                }
+                out
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]

@@ -11,6 +11,7 @@ use crate::integrate::{BlockOps, Gap, Integrator, block_ops};
 use crate::kinetics::Kinetics;
 use crate::model::{self, Model};
 use crate::observe::ObserverSpec;
+use crate::observe::blocks::SeriesShape;
 use crate::observe::correlation::CorrelationSpec;
 use crate::observe::spectrum::SpectrumSpec;
 use crate::scene::{Bins, Initial, IntegratorKind, Scene};
@@ -184,6 +185,13 @@ impl Plan {
                 avail as f64 / 2f64.powi(30)
             )));
         }
+        let budget = MemoryBudget {
+            base: mem,
+            avail,
+            in_flight: (rayon::current_num_threads() as u64)
+                .min(scene.run.replicas)
+                .max(1),
+        };
         let ms = ModeSet::new(scene.box_.n, scene.box_.length);
         let ops = block_ops(model.as_ref(), &kinetics, &ms).map_err(|e| {
             Error::input(format!(
@@ -365,7 +373,8 @@ impl Plan {
                 &kinetics,
                 &ms,
                 &factor,
-            ));
+                &budget,
+            )?);
             if let Some(fl) = &scene.observe.flicker {
                 let m = model.as_ref();
                 // Segments decorrelate with the modes that fluctuate within one: modes
@@ -480,7 +489,8 @@ impl Plan {
                 &factor_for(cs.every),
                 n_obs,
                 bins_doc(cs.bins, &ms),
-            );
+                &budget.fits(&scene, cs.every),
+            )?;
             use crate::observe::correlation::Scaling;
             let statics = match &cs.statics {
                 Some(path) => {
@@ -564,7 +574,8 @@ impl Plan {
                     &factor_for(cs.every),
                     n_obs,
                     bins_doc(cs.bins, &ms),
-                );
+                    &budget.fits(&scene, cs.every),
+                )?;
                 spec.section = section;
                 if let (Some((st, range)), Some(h)) = (&statics, &height) {
                     let ch = st.channel(comp, 1.0, &ms, &mobility_of(comp), kt);
@@ -603,7 +614,8 @@ impl Plan {
                 m.msd_asymptote(&kinetics),
                 slowest_factor,
                 n_obs,
-            )));
+                &budget.fits(&scene, md.every),
+            )?));
         }
         if let Some(sc) = &scene.observe.scattering {
             let n_obs = scene.run.steps / sc.every;
@@ -659,7 +671,8 @@ impl Plan {
                 (sc.fit_t_min, sc.fit_t_max),
                 slowest_factor,
                 n_obs,
-            );
+                &budget.fits(&scene, sc.every),
+            )?;
             if tethered {
                 normal.frey_nelson = fn_exponents(false, &sc.k);
             }
@@ -711,7 +724,8 @@ impl Plan {
                     (sc.fit_t_min, sc.fit_t_max),
                     slowest_factor,
                     n_obs,
-                );
+                    &budget.fits(&scene, sc.every),
+                )?;
                 inplane.frey_nelson = fn_exponents(true, ki);
                 predict(&mut inplane, &[(1, 0.5), (2, 0.5)]);
                 observers.push(Box::new(inplane));
@@ -820,21 +834,16 @@ impl Plan {
         };
         let growth_limit = 1e6 * bias.max(1.0);
         // Now the observers are known: their histories and blocks too.
-        let mem = memory_with_observers(
+        budget.check(
             &scene,
-            model.components().len(),
-            rayon::current_num_threads(),
-            &observers,
-        );
-        if mem as f64 > 0.8 * avail as f64 {
-            return Err(Error::input(format!(
-                "{}: this run needs about {:.1} GiB (fields, coefficients, and the observers' histories and blocks over {} replicas), more than 80% of this machine's {:.1} GiB: lower box.n, the observers' max_lag or bins, observe less often (every), or run fewer replicas per job (--replicas, then flicker merge)",
-                scene.file,
-                mem as f64 / 2f64.powi(30),
-                scene.run.replicas,
-                avail as f64 / 2f64.powi(30)
-            )));
-        }
+            memory_with_observers(
+                &scene,
+                model.components().len(),
+                rayon::current_num_threads(),
+                &observers,
+            ),
+            "about",
+        )?;
         Ok(Plan {
             presampler,
             slaved,
@@ -1129,7 +1138,8 @@ fn two_sheet_observers<F: Fn(usize) -> f64>(
     kinetics: &Kinetics,
     ms: &ModeSet,
     factor_for: &dyn Fn(usize, u64) -> F,
-) -> Vec<Box<dyn ObserverSpec>> {
+    budget: &MemoryBudget,
+) -> Result<Vec<Box<dyn ObserverSpec>>> {
     let dt = scene.dynamics.dt;
     let mut out: Vec<Box<dyn ObserverSpec>> = Vec::new();
     let blocks = m.blocks();
@@ -1173,13 +1183,14 @@ fn two_sheet_observers<F: Fn(usize) -> f64>(
                 &factor_for(block, cs.every),
                 n_obs,
                 bins_doc(cs.bins, ms),
-            )));
+                &budget.fits(scene, cs.every),
+            )?));
         }
         if !parts.is_empty() {
             out.push(Box::new(crate::observe::modes::ModeSpec::new(group, parts)));
         }
     }
-    out
+    Ok(out)
 }
 
 /// Largest stable dt of an explicit scheme over all modes (2/stiffest rate when
@@ -1230,19 +1241,59 @@ fn lcm_capped(a: u64, b: u64, cap: u64) -> u64 {
     (a / gcd(a, b).max(1)).saturating_mul(b).min(cap)
 }
 
+/// The memory check while observers are planned: the bound without them
+/// ([`memory_estimate`]), the machine's memory, and the replicas run at once.
+struct MemoryBudget {
+    base: u64,
+    avail: u64,
+    in_flight: u64,
+}
+
+impl MemoryBudget {
+    /// Refuses a run whose bound `mem` exceeds 80 % of the machine's memory;
+    /// `how` ("about", "at least") says whether `mem` is the whole bound.
+    fn check(&self, scene: &Scene, mem: u64, how: &str) -> Result<()> {
+        if mem as f64 > 0.8 * self.avail as f64 {
+            return Err(Error::input(format!(
+                "{}: this run needs {how} {:.1} GiB (fields, coefficients, and the observers' histories and blocks over {} replicas), more than 80% of this machine's {:.1} GiB: lower box.n, the observers' max_lag or bins, observe less often (every), or run fewer replicas per job (--replicas, then flicker merge)",
+                scene.file,
+                mem as f64 / 2f64.powi(30),
+                scene.run.replicas,
+                self.avail as f64 / 2f64.powi(30)
+            )));
+        }
+        Ok(())
+    }
+
+    /// The early check of one observer sampled every `every` steps, given its
+    /// blocks' shape: refuses before the observer builds large tables.
+    fn fits<'a>(
+        &'a self,
+        scene: &'a Scene,
+        every: u64,
+    ) -> impl Fn(&SeriesShape) -> Result<()> + 'a {
+        move |shape| {
+            let samples = scene.run.steps / every.max(1);
+            let blocks = shape.bytes_bound(samples, scene.run.replicas, self.in_flight);
+            self.check(scene, self.base.saturating_add(blocks), "at least")
+        }
+    }
+}
+
 /// Bytes a run needs: per-mode operators and coefficient tables, and per replica
-/// in flight the fields and correlation history.
+/// in flight the fields and correlation history (the correlation observer keeps
+/// max_lag + 1 past states; the MSD and S(k,t) keep only their window's origin).
 pub fn memory_estimate(s: &Scene, components: usize, threads: usize) -> u64 {
     let n = s.box_.n as u64;
     let modes = n * n / 2 + 2;
     let comps = components as u64;
     let tables = 8 * modes * comps * comps * 6;
-    let lags = |m: Option<u64>| {
-        m.map(|l| l.saturating_add(1).saturating_mul(modes * 16))
-            .unwrap_or(0)
-    };
-    let history = lags(s.observe.correlation.as_ref().map(|c| c.max_lag))
-        + lags(s.observe.msd.as_ref().map(|m| m.max_lag));
+    let history = s
+        .observe
+        .correlation
+        .as_ref()
+        .map(|c| c.max_lag.saturating_add(1).saturating_mul(modes * 16))
+        .unwrap_or(0);
     let in_flight = (threads as u64).min(s.run.replicas).max(1);
     tables + in_flight * (comps * modes * 16 + history)
 }

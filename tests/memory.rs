@@ -127,3 +127,74 @@ fn the_memory_figure_bounds_the_observers_blocks() {
         "estimate {with} more than 3x the peak {peak}"
     );
 }
+
+/// An observer too large for memory is refused before it builds its theory
+/// table: planning the refused scene allocates little. (The correlation
+/// observer once built its bins x lags table first: 0.5 GB and seconds of
+/// work for this scene, before the refusal.)
+#[test]
+fn an_oversized_observer_is_refused_before_its_tables() {
+    let _one_at_a_time = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let text = helfrich(
+        128,
+        128.0,
+        1.0,
+        0.0,
+        "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"exact\"\ndt = 0.01",
+        "steps = 1000000000\nreplicas = 2\nseed = 1",
+        "[observe.correlation]\nevery = 1\nmax_lag = 20000\nbins = \"distinct\"",
+    );
+    let s = scene(&text, &[]);
+    let base = CURRENT.load(Relaxed);
+    PEAK.store(base, Relaxed);
+    let refused = flicker::plan::Plan::new(s).err().map(|e| e.to_string());
+    let peak = PEAK.load(Relaxed) - base;
+    eprintln!("peak {peak} bytes while refusing: {refused:?}");
+    let msg = refused.expect("planned, not refused");
+    assert!(msg.contains("GiB"), "{msg}");
+    assert!(peak < 32 << 20, "{peak} bytes allocated before the refusal");
+}
+
+/// The MSD keeps one window origin, not max_lag + 1 past states, and stores
+/// one sample per window: its max_lag adds nothing to the figure's per-replica
+/// history, the figure bounds a replica's peak, and a long run with many lags
+/// fits. (The figure once counted max_lag + 1 states and one sample per
+/// observation: it refused a 1024² MSD with 3000 lags as needing 47 GiB, and
+/// the 20000-lag scene below as needing 69 GiB.)
+#[test]
+fn the_msd_max_lag_adds_no_history_to_the_memory_figure() {
+    let _one_at_a_time = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let text = |max_lag: u32, steps: u64| {
+        helfrich(
+            128,
+            128.0,
+            1.0,
+            0.0,
+            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"exact\"\ndt = 0.01",
+            &format!("steps = {steps}\nreplicas = 1\nseed = 3"),
+            &format!("[observe.msd]\nevery = 1\nmax_lag = {max_lag}"),
+        )
+    };
+    let (short, long) = (plan(&text(2, 3000), &[]), plan(&text(1000, 3000), &[]));
+    let comps = long.model.components().len();
+    let estimate = |p: &flicker::plan::Plan| flicker::plan::memory_estimate(&p.scene, comps, 1);
+    assert_eq!(estimate(&short), estimate(&long));
+    let with = flicker::plan::memory_with_observers(&long.scene, comps, 1, &long.observers);
+    let (peak, array) = replica_peak(&text(1000, 3000));
+    eprintln!("msd, 1000 lags: peak {peak} bytes, figure {with}");
+    assert!(peak as u64 <= with, "peak {peak} above the figure {with}");
+    assert!(
+        (peak as f64) < 8.0 * array as f64,
+        "peak {peak}: more than 8 half-spectrum arrays ({array} bytes each)"
+    );
+    // 1e9 steps, 20000 lags: 50000 windows in at most a few hundred blocks of
+    // 20001 numbers.
+    let huge = plan(&text(20000, 1_000_000_000), &[]);
+    let figure = flicker::plan::memory_with_observers(&huge.scene, comps, 1, &huge.observers);
+    let blocks = 2 * 1024 * 20002 * 8;
+    eprintln!("msd, 20000 lags over 1e9 steps: figure {figure} bytes");
+    assert!(
+        figure < estimate(&huge) + blocks,
+        "figure {figure}: more than the fields and {blocks} bytes of blocks"
+    );
+}

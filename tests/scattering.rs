@@ -174,3 +174,52 @@ fn simulated_zimm_sheet_gives_zilman_granek() {
         "Gamma {g} vs Zilman–Granek {ga}"
     );
 }
+
+/// S(k,t) stores one sample per window of max_lag + 1 observations, so its
+/// blocks are counted in windows: one long replica of a fast (tense) sheet is
+/// cut into a couple of hundred blocks. (They were once counted as if every
+/// observation were a sample: 8 blocks for this scene, and error bars from a
+/// handful of blocks.)
+#[test]
+fn one_long_replica_is_cut_into_many_scattering_blocks() {
+    let windows = 4000u64;
+    let (every, max_lag) = (10u64, 30u64);
+    let text = helfrich(
+        32,
+        32.0,
+        1.0,
+        10.0,
+        "kinetics = \"rouse\"\nfriction = 1.0\ndt = 0.05",
+        &format!(
+            "steps = {}\nreplicas = 1\nseed = 1",
+            windows * every * (max_lag + 1)
+        ),
+        &format!("[observe.scattering]\nk = [1.0]\nevery = {every}\nmax_lag = {max_lag}\n"),
+    );
+    let p = plan(&text, &[]);
+    let sc = p
+        .observers
+        .iter()
+        .find(|o| o.name() == "scattering")
+        .expect("a scattering observer");
+    let len = sc.shapes()[0].lens[0];
+    let blocks = windows / len;
+    eprintln!("blocks of {len} windows: {blocks} blocks");
+    assert!(
+        blocks >= 128,
+        "{blocks} blocks of {len} windows in one replica of {windows} windows"
+    );
+    // Blocks that short must still be independent: the error bars they give
+    // hold against theory (one lag per decade, the lags being correlated).
+    let secs = run(&text, &[]);
+    let s = section(&secs, "scattering");
+    let (sm, se, st) = (data(s, "S"), data(s, "S_err"), data(s, "S_theory"));
+    for l in [1usize, 3, 10, 30] {
+        let z = (sm[l] - st[l]) / se[l];
+        eprintln!(
+            "lag {l}: S = {:.6} +- {:.1e}, theory {:.6}, z = {z:.2}",
+            sm[l], se[l], st[l]
+        );
+        assert!(z.abs() < 4.0, "S off theory by {z:.2} errors at lag {l}");
+    }
+}

@@ -182,13 +182,16 @@ impl BlockedSeries {
 
 /// What a [`SeriesSet`] will hold, without its buffers: `dim` numbers per
 /// sample in each of `lens.len()` parts, part i in blocks of `lens[i]` samples,
-/// the blocks kept by all parts together bounded by about `budget` numbers. The
-/// memory estimate of a plan counts from it without allocating anything.
+/// the blocks kept by all parts together bounded by about `budget` numbers, one
+/// sample per `observations` observations (1, or a window's or segment's
+/// length). The memory estimate of a plan counts from it without allocating
+/// anything.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SeriesShape {
     pub dim: usize,
     pub lens: Vec<u64>,
     pub budget: usize,
+    pub observations: u64,
 }
 
 impl SeriesShape {
@@ -197,6 +200,14 @@ impl SeriesShape {
             dim,
             lens: lens.to_vec(),
             budget,
+            observations: 1,
+        }
+    }
+    /// The same shape with one sample per `observations` observations.
+    pub fn one_per(self, observations: u64) -> Self {
+        SeriesShape {
+            observations: observations.max(1),
+            ..self
         }
     }
     /// Blocks each part keeps at most after merging.
@@ -217,13 +228,14 @@ impl SeriesShape {
             .collect();
         SeriesSet { parts }
     }
-    /// Bytes the blocks of an ensemble of `replicas` replicas of `samples`
-    /// samples each can hold at once: `in_flight` replicas accumulating (their
-    /// completed blocks and current block) and the pool of finished ones
+    /// Bytes the blocks of an ensemble of `replicas` replicas of `observations`
+    /// observations each can hold at once: `in_flight` replicas accumulating
+    /// (their completed blocks and current block) and the pool of finished ones
     /// (replicas are kept apart until a group fills a part's `max_blocks`, so
     /// at most about twice that per part).
-    pub fn bytes_bound(&self, samples: u64, replicas: u64, in_flight: u64) -> u64 {
+    pub fn bytes_bound(&self, observations: u64, replicas: u64, in_flight: u64) -> u64 {
         let (dim, max_blocks) = (self.dim as u64, self.max_blocks() as u64);
+        let samples = observations / self.observations;
         self.lens
             .iter()
             .map(|&l| {

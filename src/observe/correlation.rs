@@ -154,10 +154,13 @@ impl Eigen {
 }
 
 impl CorrelationSpec {
-    /// `theory(a, b, m, t)` is the closed-form <x_a(t) x_b^*(0)>/A of packed mode m;
+    /// `theory(a, b, m, t)` is the closed-form <x_a(t) x_b^*(0)>/A of packed mode m
+    /// (a function of |q_m|, as every model's is: it is called once per |q|);
     /// `mode_rate(m)` its slowest relaxation rate (reported for unresolved bins);
     /// with `eigen = Some(((a, b), rates))`, `rates(m)` gives the closed-form
-    /// (slow, fast) eigen-rates of the block of a and b.
+    /// (slow, fast) eigen-rates of the block of a and b. `fits` sees the blocks'
+    /// shape before the theory table (bins x lags x pairs) is built, so a run
+    /// too large for memory is refused before that table costs time and memory.
     #[allow(clippy::too_many_arguments, clippy::type_complexity)]
     pub fn new(
         channels: Vec<Channel>,
@@ -168,12 +171,13 @@ impl CorrelationSpec {
         dt: f64,
         bins: Binning,
         ms: &ModeSet,
-        theory: impl Fn(usize, usize, usize, f64) -> f64,
+        theory: impl Fn(usize, usize, usize, f64) -> f64 + Sync,
         mode_rate: impl Fn(usize) -> f64,
         factor: &dyn Fn(usize) -> f64,
         n_obs: u64,
         bins_doc: String,
-    ) -> Self {
+        fits: &dyn Fn(&SeriesShape) -> Result<()>,
+    ) -> Result<Self> {
         let dt_lag = every as f64 * dt;
         let nl = max_lag + 1;
         let nb = bins.len();
@@ -190,13 +194,36 @@ impl CorrelationSpec {
             .collect();
         let quad =
             eigen.map(|((a, b), _)| [(a, a), (a, b), (b, a), (b, b)].map(|p| index(p, &mut pairs)));
-        // Theory of every pair, [pair][bin, lag].
+        // A block must span many correlation times and many lag windows.
+        let samples = n_obs.saturating_sub(max_lag as u64);
+        let block_len: Vec<u64> = bin_factors(&bins, factor)
+            .iter()
+            .map(|f| block_len_for(f * f, samples, 256).max((4 * nl as u64).min(samples.max(1))))
+            .collect();
+        fits(&SeriesShape::new(
+            pairs.len() * nl,
+            &block_len,
+            BLOCK_BUDGET,
+        ))?;
+        // Theory of every pair, [pair][bin, lag]: once per distinct |q| of a bin,
+        // the lags in parallel.
+        let shares = bins.q_shares(ms);
         let pair_theory: Vec<Vec<f64>> = pairs
             .iter()
             .map(|&(a, b)| {
+                use rayon::prelude::*;
+                let cols: Vec<Vec<f64>> = (0..nl)
+                    .into_par_iter()
+                    .map(|l| {
+                        let t = l as f64 * dt_lag;
+                        shares
+                            .iter()
+                            .map(|sh| sh.iter().map(|&(m, w)| w * theory(a, b, m, t)).sum())
+                            .collect()
+                    })
+                    .collect();
                 let mut th = vec![0.0; nb * nl];
-                for l in 0..nl {
-                    let col = bins.average(|m| theory(a, b, m, l as f64 * dt_lag));
+                for (l, col) in cols.into_iter().enumerate() {
                     for (bin, v) in col.into_iter().enumerate() {
                         th[bin * nl + l] = v;
                     }
@@ -266,19 +293,13 @@ impl CorrelationSpec {
                 .collect();
             e
         });
-        // A block must span many correlation times and many lag windows.
-        let samples = n_obs.saturating_sub(max_lag as u64);
-        let block_len = bin_factors(&bins, factor)
-            .iter()
-            .map(|f| block_len_for(f * f, samples, 256).max((4 * nl as u64).min(samples.max(1))))
-            .collect();
         let tracked = (0..ms.len() as u32)
             .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0)
             .collect();
         let mut comps: Vec<usize> = pairs.iter().flat_map(|&(a, b)| [a, b]).collect();
         comps.sort_unstable();
         comps.dedup();
-        CorrelationSpec {
+        Ok(CorrelationSpec {
             section: "correlation",
             channels,
             component_name: component_name.into(),
@@ -298,7 +319,7 @@ impl CorrelationSpec {
             tracked,
             eigen,
             prediction: None,
-        }
+        })
     }
 
     /// Compare with the first-cumulant prediction: `s`, `gamma` per packed mode

@@ -225,11 +225,10 @@ impl ObserverSpec for FlickerSpec {
         })
     }
     fn shapes(&self) -> Vec<SeriesShape> {
-        vec![SeriesShape::new(
-            2 * self.nf(),
-            &[self.block_len],
-            BLOCK_BUDGET,
-        )]
+        vec![
+            SeriesShape::new(2 * self.nf(), &[self.block_len], BLOCK_BUDGET)
+                .one_per(self.segment as u64),
+        ]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let nf = self.nf();

@@ -116,12 +116,12 @@ pub trait ObserverSpec: Send + Sync {
     /// `steps` steps, `in_flight` of them at a time: the accumulators' own
     /// buffers and every block, accumulating or pooled.
     fn run_bytes(&self, steps: u64, replicas: u64, in_flight: u64) -> u64 {
-        let samples = steps / self.every().max(1);
+        let observations = steps / self.every().max(1);
         in_flight * self.memory_bytes() as u64
             + self
                 .shapes()
                 .iter()
-                .map(|s| s.bytes_bound(samples, replicas, in_flight))
+                .map(|s| s.bytes_bound(observations, replicas, in_flight))
                 .sum::<u64>()
     }
     fn describe(&self) -> String;

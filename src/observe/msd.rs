@@ -23,18 +23,33 @@ pub fn parseval_weights(ms: &ModeSet) -> Vec<f64> {
 
 /// The exact finite-box MSD per lag, (2/A) sum_q (C(q,0) - C(q,t)) over the full
 /// plane, from the closed-form correlation `corr(m, t)` of each packed mode.
+/// `corr` must depend on m through |q_m| only (every model's theory does): it
+/// is called once per distinct |q| and lag, not once per mode and lag, which
+/// at n = 1024 is ~5x fewer calls; the lags run in parallel.
 pub fn finite_box_msd(
     ms: &ModeSet,
-    corr: &dyn Fn(usize, f64) -> f64,
+    corr: &(dyn Fn(usize, f64) -> f64 + Sync),
     max_lag: usize,
     dt_lag: f64,
 ) -> Vec<f64> {
+    use rayon::prelude::*;
+    let shells = crate::grid::Binning::new(ms, crate::scene::Bins::Distinct);
+    // One representative mode per |q|, the shell's weight 2 sum_m mult(m) / A,
+    // and its C(q, 0).
+    let reps: Vec<(usize, f64, f64)> = shells
+        .members
+        .iter()
+        .zip(&shells.modes)
+        .map(|(mm, &modes)| {
+            let m = mm[0] as usize;
+            (m, 2.0 * modes as f64 / ms.area, corr(m, 0.0))
+        })
+        .collect();
     (0..=max_lag)
+        .into_par_iter()
         .map(|l| {
             let t = l as f64 * dt_lag;
-            (0..ms.len())
-                .map(|m| 2.0 * ms.multiplicity(m) as f64 / ms.area * (corr(m, 0.0) - corr(m, t)))
-                .sum()
+            reps.iter().map(|&(m, w, c0)| w * (c0 - corr(m, t))).sum()
         })
         .collect()
 }
@@ -106,19 +121,21 @@ impl MsdSpec {
         max_lag: usize,
         dt: f64,
         ms: &ModeSet,
-        corr: impl Fn(usize, f64) -> f64,
+        corr: impl Fn(usize, f64) -> f64 + Sync,
         asymptote: Option<(f64, f64)>,
         factor: f64,
         n_obs: u64,
-    ) -> Self {
+        fits: &dyn Fn(&SeriesShape) -> Result<()>,
+    ) -> Result<Self> {
         let dt_lag = every as f64 * dt;
-        let weights = parseval_weights(ms);
-        let theory = finite_box_msd(ms, &corr, max_lag, dt_lag);
         // One sample per window of max_lag+1 observations.
         let nl = max_lag as u64 + 1;
         let per_window = factor.powf(nl as f64);
         let block_len = block_len_for(per_window * per_window, n_obs / nl, 256);
-        MsdSpec {
+        fits(&Self::shape(max_lag, block_len))?;
+        let weights = parseval_weights(ms);
+        let theory = finite_box_msd(ms, &corr, max_lag, dt_lag);
+        Ok(MsdSpec {
             component,
             component_name: component_name.into(),
             every,
@@ -128,11 +145,16 @@ impl MsdSpec {
             theory,
             asymptote,
             block_len,
-        }
+        })
     }
 
     fn lags(&self) -> usize {
         self.max_lag + 1
+    }
+
+    /// One dimension per lag, one sample per window, blocks of `block_len` windows.
+    fn shape(max_lag: usize, block_len: u64) -> SeriesShape {
+        SeriesShape::new(max_lag + 1, &[block_len], BLOCK_BUDGET).one_per(max_lag as u64 + 1)
     }
 }
 
@@ -199,11 +221,7 @@ impl ObserverSpec for MsdSpec {
         })
     }
     fn shapes(&self) -> Vec<SeriesShape> {
-        vec![SeriesShape::new(
-            self.lags(),
-            &[self.block_len],
-            BLOCK_BUDGET,
-        )]
+        vec![Self::shape(self.max_lag, self.block_len)]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let (dh2, err) = series.parts[0].mean_err();

@@ -294,7 +294,8 @@ impl ObserverSpec for ResponseSpec {
     fn shapes(&self) -> Vec<SeriesShape> {
         let dim = self.forced_bins.len() * self.lags();
         vec![
-            SeriesShape::new(dim, &[self.block_len_r], BLOCK_BUDGET / 2),
+            SeriesShape::new(dim, &[self.block_len_r], BLOCK_BUDGET / 2)
+                .one_per(self.lags() as u64),
             SeriesShape::new(dim, &[self.block_len_c], BLOCK_BUDGET / 2),
         ]
     }

@@ -90,14 +90,21 @@ impl ScatteringSpec {
         max_lag: usize,
         dt: f64,
         ms: &ModeSet,
-        corr: impl Fn(usize, f64) -> f64,
+        corr: impl Fn(usize, f64) -> f64 + Sync,
         asymptote: Option<(f64, f64)>,
         rates: (f64, f64),
         window: (Option<f64>, Option<f64>),
         factor: f64,
         n_obs: u64,
-    ) -> Self {
+        fits: &dyn Fn(&SeriesShape) -> Result<()>,
+    ) -> Result<Self> {
         let dt_lag = every as f64 * dt;
+        // One sample per window of max_lag+1 observations (windows one after
+        // another, so blocks need not span lag windows as overlapping origins do).
+        let nl = max_lag as u64 + 1;
+        let per_window = factor.powf(nl as f64);
+        let block_len = block_len_for(per_window * per_window, n_obs / nl, 256);
+        fits(&Self::shape(k.len(), max_lag, block_len))?;
         let weights = super::msd::parseval_weights(ms);
         let msd_theory = super::msd::finite_box_msd(ms, &corr, max_lag, dt_lag);
         // Default window: well inside 1/Gamma(q_max) .. 1/Gamma(q_min), clipped to the lags.
@@ -119,11 +126,7 @@ impl ScatteringSpec {
             1.0 / fast,
             1.0 / slow
         );
-        let samples = n_obs.saturating_sub(max_lag as u64);
-        let nl = max_lag as u64 + 1;
-        let block_len =
-            block_len_for(factor * factor, samples, 256).max((4 * nl).min(samples.max(1)));
-        ScatteringSpec {
+        Ok(ScatteringSpec {
             projection,
             frey_nelson: None,
             k,
@@ -139,7 +142,14 @@ impl ScatteringSpec {
             block_len,
             window_doc,
             prediction: None,
-        }
+        })
+    }
+
+    /// S(k,t) for every k and the MSD, one dimension per (k or MSD, lag), one
+    /// sample per window, blocks of `block_len` windows.
+    fn shape(nk: usize, max_lag: usize, block_len: u64) -> SeriesShape {
+        SeriesShape::new((nk + 1) * (max_lag + 1), &[block_len], BLOCK_BUDGET)
+            .one_per(max_lag as u64 + 1)
     }
 
     /// Attach the first-cumulant prediction (MSD per lag and one perturbed copy
@@ -437,11 +447,7 @@ impl ObserverSpec for ScatteringSpec {
         })
     }
     fn shapes(&self) -> Vec<SeriesShape> {
-        vec![SeriesShape::new(
-            (self.k.len() + 1) * self.lags(),
-            &[self.block_len],
-            BLOCK_BUDGET,
-        )]
+        vec![Self::shape(self.k.len(), self.max_lag, self.block_len)]
     }
     fn reduce(&self, series: &SeriesSet) -> Section {
         let nl = self.lags();
