@@ -721,7 +721,7 @@ impl ObserverSpec for ScatteringSpec {
     }
     fn describe(&self) -> String {
         format!(
-            "scattering S(k,t) for k = {:?} {}: every {} steps, windows of lags 0..{} ({:.4e} apart) one after another, {} per observation, fit window {}",
+            "scattering S(k,t) for k = {:?} {}: every {} steps, windows of lags 0..{} ({:.4e} apart) one after another, block length {} windows, {} per observation, fit window {}",
             self.k,
             if self.inplane() {
                 "in the plane (along x and y, from the phonons u in real space)"
@@ -731,6 +731,7 @@ impl ObserverSpec for ScatteringSpec {
             self.every,
             self.max_lag,
             self.dt_lag,
+            self.block_len,
             if self.inplane() {
                 "two inverse real FFTs (u_x, u_y) and 2 n^2 products per k"
             } else {
