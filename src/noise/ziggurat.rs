@@ -56,6 +56,19 @@ pub struct Tables {
     /// test. Small tables: the hot set (12 KiB) leaves room in a 32 KiB L1
     /// shared with a busy sibling hyperthread.
     pub accept_hi: [u32; LAYERS],
+    /// `mul` and `accept` side by side, for one 16-byte load per word in
+    /// [`transform_packed_avx2`]; the threshold with its top bit flipped, so a
+    /// signed comparison tests `w < accept[i]` (16 KiB).
+    pub packed: [Packed; LAYERS],
+}
+
+/// One layer's width and fast-path threshold (top bit flipped), in one
+/// aligned 16-byte pair.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(16))]
+pub struct Packed {
+    pub mul: f64,
+    pub accept_flipped: u64,
 }
 
 /// Edges for a trial r: `None` if the layers reach the mode before the top
@@ -106,6 +119,10 @@ impl Tables {
             accept[i] = k << U_SHIFT;
             accept_hi[i] = (accept[i] >> 32) as u32;
         }
+        let packed = std::array::from_fn(|i| Packed {
+            mul: mul[i],
+            accept_flipped: accept[i] ^ (1 << 63),
+        });
         Tables {
             x,
             fx,
@@ -114,6 +131,7 @@ impl Tables {
             mul,
             accept,
             accept_hi,
+            packed,
         }
     }
 
@@ -175,6 +193,87 @@ pub fn transform_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &mut
         for (l, (o, &w)) in o.iter_mut().zip(w).enumerate() {
             *o = candidate(t, w);
             bits |= ((!fast_hi(t, w)) as u64) << l;
+        }
+        *m = bits;
+        any |= bits;
+    }
+    any != 0
+}
+
+/// [`transform_marked`] for AVX2 by hand, with the same products and so the
+/// same bits: LLVM emulates the two table gathers with an index extraction,
+/// a scalar load and an insert per word and table (AVX2's `vgatherqpd` is
+/// slower still on Zen 3). Here the indices come from scalar loads of the
+/// words (integer ports, idle otherwise), one 16-byte load per word brings
+/// width and threshold together, and two unpacks sort them into vectors. The
+/// exact test `w < accept[i]` replaces the 32-bit one, which only changes
+/// which words [`resolve`] accepts at once.
+///
+/// # Safety
+/// The CPU must support AVX2; `words.len()` must be a multiple of 4 and
+/// `out`, `missed` at least as long as [`transform_marked`] needs.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub unsafe fn transform_packed_avx2(
+    t: &Tables,
+    words: &[u64],
+    out: &mut [f64],
+    missed: &mut [u64],
+) -> bool {
+    use std::arch::x86_64::*;
+    let n = words.len();
+    assert!(n % 4 == 0 && out.len() >= n && missed.len() >= n.div_ceil(64));
+    let table = t.packed.as_ptr() as *const f64;
+    let one_bits = _mm256_set1_epi64x(ONE_BITS as i64);
+    let one = _mm256_set1_pd(1.0);
+    let top = _mm256_set1_epi64x(i64::MIN);
+    let mut any = 0u64;
+    for (c, m) in missed.iter_mut().enumerate().take(n.div_ceil(64)) {
+        let (start, end) = (64 * c, n.min(64 * c + 64));
+        // Each group's 4 bits enter at the top and move down 4 per group, so
+        // every shift is by a constant.
+        let mut bits = 0u64;
+        for j in (start..end).step_by(4) {
+            // SAFETY: j + 3 < n <= words.len(), out.len(); indices < LAYERS,
+            // so every entry read is inside `t.packed` (16-byte aligned). The
+            // volatile loads keep the indices on the integer side (LLVM
+            // otherwise extracts them from the vector of words).
+            unsafe {
+                let wp = words.as_ptr().add(j);
+                let e = |k: usize| {
+                    table.add(2 * ((std::ptr::read_volatile(wp.add(k)) & LAYER_MASK) as usize))
+                };
+                let a = _mm256_insertf128_pd(
+                    _mm256_castpd128_pd256(_mm_load_pd(e(0))),
+                    _mm_load_pd(e(2)),
+                    1,
+                );
+                let b = _mm256_insertf128_pd(
+                    _mm256_castpd128_pd256(_mm_load_pd(e(1))),
+                    _mm_load_pd(e(3)),
+                    1,
+                );
+                let mul = _mm256_unpacklo_pd(a, b);
+                let accept = _mm256_castpd_si256(_mm256_unpackhi_pd(a, b));
+                let w = _mm256_loadu_si256(wp as *const __m256i);
+                let u = _mm256_sub_pd(
+                    _mm256_castsi256_pd(_mm256_or_si256(
+                        _mm256_srli_epi64(w, U_SHIFT as i32),
+                        one_bits,
+                    )),
+                    one,
+                );
+                let sign = _mm256_and_si256(_mm256_slli_epi64(w, SIGN_SHIFT as i32), top);
+                let x = _mm256_xor_pd(_mm256_mul_pd(u, mul), _mm256_castsi256_pd(sign));
+                _mm256_storeu_pd(out.as_mut_ptr().add(j), x);
+                let fast = _mm256_cmpgt_epi64(accept, _mm256_xor_si256(w, top));
+                let miss = !_mm256_movemask_pd(_mm256_castsi256_pd(fast)) as u64 & 0xF;
+                bits = (bits >> 4) | (miss << 60);
+            }
+        }
+        if end - start < 64 {
+            bits >>= 64 - (end - start);
         }
         *m = bits;
         any |= bits;
@@ -251,6 +350,54 @@ mod tests {
         let base = t.x[0] * t.fx[1];
         assert!((base / t.v - 1.0).abs() < 1e-12);
         assert!(t.fast_fraction() > 0.995, "{}", t.fast_fraction());
+    }
+
+    /// The hand-written AVX2 transform gives the portable one's normals, bit
+    /// for bit, at every length and at the fast path's edges (words just
+    /// below, at and above each threshold, where the 32-bit test and the
+    /// exact one differ), once the missed words are resolved.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn packed_avx2_transform_matches_the_portable_one() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let t = &*TABLES;
+        let mut rng = Xoshiro::from_state([1, 2, 3, 4]);
+        let mut words: Vec<u64> = (0..4096).map(|_| rng.next_u64()).collect();
+        for i in (0..LAYERS).step_by(7) {
+            for d in [-1i64, 0, 1, 1 << 20] {
+                let w = t.accept[i].wrapping_add_signed(d << U_SHIFT);
+                words.push((w & !LAYER_MASK) | i as u64);
+            }
+        }
+        words.truncate(words.len() / 4 * 4);
+        for len in [4, 8, 60, 64, 68, 252, 256, words.len()] {
+            let w = &words[..len];
+            let finish = |packed: bool| {
+                let mut out = vec![0.0; len];
+                let mut missed = vec![0u64; len.div_ceil(64)];
+                let mut side = Xoshiro::from_state([9, 8, 7, 6]);
+                // SAFETY: AVX2 was detected above; len is a multiple of 4.
+                let any = if packed {
+                    unsafe { transform_packed_avx2(t, w, &mut out, &mut missed) }
+                } else {
+                    transform_marked(t, w, &mut out, &mut missed)
+                };
+                if any {
+                    fix_marked(t, w, &mut out, &missed, &mut side);
+                }
+                (out, missed)
+            };
+            let ((a, ma), (b, mb)) = (finish(false), finish(true));
+            for (j, (x, y)) in a.iter().zip(&b).enumerate() {
+                assert_eq!(x.to_bits(), y.to_bits(), "length {len}, word {j}");
+            }
+            // The exact test misses no word the 32-bit one accepts.
+            for (x, y) in ma.iter().zip(&mb) {
+                assert_eq!(y & !x, 0, "length {len}");
+            }
+        }
     }
 
     #[test]
