@@ -223,7 +223,7 @@ pub unsafe fn transform_packed_avx2(
 ) -> bool {
     use std::arch::x86_64::*;
     let n = words.len();
-    assert!(n % 4 == 0 && out.len() >= n && missed.len() >= n.div_ceil(64));
+    assert!(n.is_multiple_of(4) && out.len() >= n && missed.len() >= n.div_ceil(64));
     let table = t.packed.as_ptr() as *const f64;
     let one_bits = _mm256_set1_epi64x(ONE_BITS as i64);
     let one = _mm256_set1_pd(1.0);
