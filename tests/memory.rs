@@ -94,6 +94,19 @@ fn a_replica_holds_at_most_six_half_spectrum_arrays() {
     }
 }
 
+/// A 128² Rouse sheet stepped exactly (dt = 0.01), with `run` and `observe`.
+fn rouse_128(run: &str, observe: &str) -> String {
+    helfrich(
+        128,
+        128.0,
+        1.0,
+        0.0,
+        "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"exact\"\ndt = 0.01",
+        run,
+        observe,
+    )
+}
+
 /// `flicker check`'s memory figure counts what the observers hold (their
 /// histories and every block): measured on one replica of a correlation scene
 /// whose blocks are most of its memory, the figure is an upper bound and not a
@@ -102,12 +115,7 @@ fn a_replica_holds_at_most_six_half_spectrum_arrays() {
 #[test]
 fn the_memory_figure_bounds_the_observers_blocks() {
     let _one_at_a_time = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let text = helfrich(
-        128,
-        128.0,
-        1.0,
-        0.0,
-        "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"exact\"\ndt = 0.01",
+    let text = rouse_128(
         "steps = 3000\nreplicas = 1\nseed = 3",
         "[observe.correlation]\nevery = 1\nmax_lag = 40\nbins = \"distinct\"",
     );
@@ -135,12 +143,7 @@ fn the_memory_figure_bounds_the_observers_blocks() {
 #[test]
 fn an_oversized_observer_is_refused_before_its_tables() {
     let _one_at_a_time = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    let text = helfrich(
-        128,
-        128.0,
-        1.0,
-        0.0,
-        "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"exact\"\ndt = 0.01",
+    let text = rouse_128(
         "steps = 1000000000\nreplicas = 2\nseed = 1",
         "[observe.correlation]\nevery = 1\nmax_lag = 20000\nbins = \"distinct\"",
     );
@@ -165,12 +168,7 @@ fn an_oversized_observer_is_refused_before_its_tables() {
 fn the_msd_max_lag_adds_no_history_to_the_memory_figure() {
     let _one_at_a_time = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let text = |max_lag: u32, steps: u64| {
-        helfrich(
-            128,
-            128.0,
-            1.0,
-            0.0,
-            "kinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"exact\"\ndt = 0.01",
+        rouse_128(
             &format!("steps = {steps}\nreplicas = 1\nseed = 3"),
             &format!("[observe.msd]\nevery = 1\nmax_lag = {max_lag}"),
         )
