@@ -310,11 +310,49 @@ pub fn resolve(t: &Tables, mut w: u64, side: &mut Xoshiro) -> f64 {
             return if w & LAYERS as u64 != 0 { -a } else { a };
         }
         let y = t.fx[i] + side.uniform() * (t.fx[i + 1] - t.fx[i]);
-        if y < f(x) {
+        if below(t, i, x.abs(), y) {
             return x;
         }
         w = side.next_u64();
     }
+}
+
+/// Whether the point (a, y) of layer i's wedge lies below f, the test
+/// `y < f(a)`, with `exp` only where [`by_lines`] cannot decide.
+#[inline]
+fn below(t: &Tables, i: usize, a: f64, y: f64) -> bool {
+    by_lines(t, i, a, y).unwrap_or_else(|| y < f(a))
+}
+
+/// `y < f(a)` decided by straight lines, where they can: on a convex stretch
+/// of f (x >= 1) the chord through the layer's corners lies above f and the
+/// tangents at them below; on a concave one (x <= 1) the reverse. A margin of
+/// 1e-9 (relative) makes every decision the same as the rounded `exp` test's,
+/// so the bits are those of the plain test; points within the margin of a
+/// line, and the layer around x = 1, are left to `exp` (`None`).
+#[inline]
+fn by_lines(t: &Tables, i: usize, a: f64, y: f64) -> Option<bool> {
+    const EPS: f64 = 1e-9;
+    let (hi, lo) = (t.x[i], t.x[i + 1]);
+    let (f_hi, f_lo) = (t.fx[i], t.fx[i + 1]);
+    let chord = f_hi + (f_lo - f_hi) * ((hi - a) / (hi - lo));
+    let tangent = |p: f64, fp: f64| fp * (1.0 - p * (a - p));
+    if lo >= 1.0 {
+        if y > chord * (1.0 + EPS) {
+            return Some(false);
+        }
+        if y < tangent(hi, f_hi).max(tangent(lo, f_lo)) * (1.0 - EPS) {
+            return Some(true);
+        }
+    } else if hi <= 1.0 {
+        if y < chord * (1.0 - EPS) {
+            return Some(true);
+        }
+        if y > tangent(hi, f_hi).min(tangent(lo, f_lo)) * (1.0 + EPS) {
+            return Some(false);
+        }
+    }
+    None
 }
 
 /// A draw from the normal tail beyond r: x = r + a with a = -ln(U₁)/r, kept if
@@ -398,6 +436,33 @@ mod tests {
                 assert_eq!(y & !x, 0, "length {len}");
             }
         }
+    }
+
+    /// The lines of [`by_lines`] decide as `exp` does, and decide most wedge
+    /// points: random points of every layer's wedge, and points on f and one
+    /// ulp either side (left to `exp`).
+    #[test]
+    fn wedge_lines_decide_as_the_exp_test() {
+        let t = &*TABLES;
+        let mut rng = Xoshiro::from_state([3, 1, 4, 1]);
+        let (mut decided, mut all) = (0u64, 0u64);
+        for i in 1..LAYERS {
+            for _ in 0..200 {
+                let a = t.x[i + 1] + rng.uniform() * (t.x[i] - t.x[i + 1]);
+                let y = t.fx[i] + rng.uniform() * (t.fx[i + 1] - t.fx[i]);
+                all += 1;
+                if let Some(d) = by_lines(t, i, a, y) {
+                    assert_eq!(d, y < f(a), "layer {i}, a = {a}, y = {y}");
+                    decided += 1;
+                }
+                let fa = f(a).to_bits();
+                for y in [fa - 1, fa, fa + 1].map(f64::from_bits) {
+                    assert_eq!(by_lines(t, i, a, y), None, "layer {i}, a = {a}, y = {y}");
+                }
+            }
+        }
+        eprintln!("lines decide {decided} of {all} wedge points");
+        assert!(decided as f64 > 0.95 * all as f64, "{decided} of {all}");
     }
 
     #[test]
