@@ -72,3 +72,44 @@ fn noise_that_does_not_match_kt_breaks_the_fdt() {
     let mid: Vec<f64> = z.chunks(nl).map(|c| c[nl / 2]).collect();
     assert_inconsistent(&mid, "FDT with 10% too much noise power");
 }
+
+/// The response stores one sample per window of max_lag + 1 observations, and
+/// its blocks are counted in windows with the window's correlation factor: one
+/// long replica of a tense sheet (slowest mode: 5 observations, a fifth of a
+/// window) is cut into many blocks. (They were once sized with the factor of
+/// one observation, as if windows were observations: 76 blocks here.)
+#[test]
+fn one_long_replica_is_cut_into_many_response_blocks() {
+    let windows = 4000u64;
+    let (every, max_lag) = (4u64, 25u64);
+    let text = helfrich(
+        16,
+        16.0,
+        1.0,
+        3.0,
+        "kinetics = \"rouse\"\nfriction = 1.0\ndt = 0.1",
+        &format!(
+            "steps = {}\nreplicas = 1\nseed = 1",
+            windows * every * (max_lag + 1)
+        ),
+        &format!(
+            "[observe.response]\namplitude = 0.1\nevery = {every}\nmax_lag = {max_lag}\nq_max = 1.5\n"
+        ),
+    );
+    let p = plan(&text, &[]);
+    let r = p
+        .observers
+        .iter()
+        .find(|o| o.name() == "response")
+        .expect("a response observer");
+    let len = r.shapes()[0].lens[0];
+    eprintln!("response blocks of {len} windows: {} blocks", windows / len);
+    assert!(windows / len >= 128, "blocks of {len} windows in {windows}");
+    // Blocks that short must still be independent: the FDT holds within the
+    // error bars they give (one lag per bin by chi-square, as above).
+    let secs = run(&text, &[]);
+    let z = fdt_z(&secs, 1.0);
+    let nl = data(section(&secs, "response"), "t").len() - 1;
+    let mid: Vec<f64> = z.chunks(nl).map(|c| c[nl / 2]).collect();
+    assert_consistent(&mid, "FDT of one long replica, mid-window lag per bin");
+}

@@ -101,7 +101,8 @@ impl ResponseSpec {
                 );
             }
         }
-        let windows = n_obs / (nl as u64 + 1);
+        // A response window is nl observations: the twin's start, then lags 1..=max_lag.
+        let windows = n_obs / nl as u64;
         let samples = n_obs.saturating_sub(max_lag as u64);
         ResponseSpec {
             component,
@@ -115,7 +116,9 @@ impl ResponseSpec {
             force,
             shift,
             theory,
-            block_len_r: block_len_for(factor * factor, windows, 256),
+            // One response sample per window: its correlation factor is the
+            // observation's to the window's length.
+            block_len_r: block_len_for(factor.powf(2.0 * nl as f64), windows, 256),
             block_len_c: block_len_for(factor * factor, samples, 256)
                 .max((4 * nl as u64).min(samples.max(1))),
             amplitude,
