@@ -188,9 +188,7 @@ impl Plan {
         let budget = MemoryBudget {
             base: mem,
             avail,
-            in_flight: (rayon::current_num_threads() as u64)
-                .min(scene.run.replicas)
-                .max(1),
+            in_flight: replicas_in_flight(&scene, rayon::current_num_threads()),
         };
         let ms = ModeSet::new(scene.box_.n, scene.box_.length);
         let ops = block_ops(model.as_ref(), &kinetics, &ms).map_err(|e| {
@@ -1241,6 +1239,11 @@ fn lcm_capped(a: u64, b: u64, cap: u64) -> u64 {
     (a / gcd(a, b).max(1)).saturating_mul(b).min(cap)
 }
 
+/// Replicas that run at once on `threads` threads.
+fn replicas_in_flight(s: &Scene, threads: usize) -> u64 {
+    (threads as u64).min(s.run.replicas).max(1)
+}
+
 /// The memory check while observers are planned: the bound without them
 /// ([`memory_estimate`]), the machine's memory, and the replicas run at once.
 struct MemoryBudget {
@@ -1294,7 +1297,7 @@ pub fn memory_estimate(s: &Scene, components: usize, threads: usize) -> u64 {
         .as_ref()
         .map(|c| c.max_lag.saturating_add(1).saturating_mul(modes * 16))
         .unwrap_or(0);
-    let in_flight = (threads as u64).min(s.run.replicas).max(1);
+    let in_flight = replicas_in_flight(s, threads);
     tables + in_flight * (comps * modes * 16 + history)
 }
 
@@ -1306,7 +1309,7 @@ pub fn memory_with_observers(
     threads: usize,
     observers: &[Box<dyn ObserverSpec>],
 ) -> u64 {
-    let in_flight = (threads as u64).min(s.run.replicas).max(1);
+    let in_flight = replicas_in_flight(s, threads);
     memory_estimate(s, components, threads)
         + observers
             .iter()
