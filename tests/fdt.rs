@@ -96,13 +96,7 @@ fn one_long_replica_is_cut_into_many_response_blocks() {
             "[observe.response]\namplitude = 0.1\nevery = {every}\nmax_lag = {max_lag}\nq_max = 1.5\n"
         ),
     );
-    let p = plan(&text, &[]);
-    let r = p
-        .observers
-        .iter()
-        .find(|o| o.name() == "response")
-        .expect("a response observer");
-    let len = r.shapes()[0].lens[0];
+    let len = block_len_of(&text, "response");
     eprintln!("response blocks of {len} windows: {} blocks", windows / len);
     assert!(windows / len >= 128, "blocks of {len} windows in {windows}");
     // Blocks that short must still be independent: the FDT holds within the

@@ -196,13 +196,7 @@ fn one_long_replica_is_cut_into_many_scattering_blocks() {
         ),
         &format!("[observe.scattering]\nk = [1.0]\nevery = {every}\nmax_lag = {max_lag}\n"),
     );
-    let p = plan(&text, &[]);
-    let sc = p
-        .observers
-        .iter()
-        .find(|o| o.name() == "scattering")
-        .expect("a scattering observer");
-    let len = sc.shapes()[0].lens[0];
+    let len = block_len_of(&text, "scattering");
     let blocks = windows / len;
     eprintln!("blocks of {len} windows: {blocks} blocks");
     assert!(

@@ -20,6 +20,18 @@ pub fn plan(text: &str, overrides: &[&str]) -> Plan {
     Plan::new(scene(text, overrides)).unwrap_or_else(|e| panic!("plan: {e}"))
 }
 
+/// The block length of observer `name`'s first series in the plan of `text`
+/// (in samples: observations, or windows for the windowed observers).
+pub fn block_len_of(text: &str, name: &str) -> u64 {
+    let p = plan(text, &[]);
+    let o = p
+        .observers
+        .iter()
+        .find(|o| o.name() == name)
+        .unwrap_or_else(|| panic!("no {name} observer"));
+    o.shapes()[0].lens[0]
+}
+
 /// The theory sections (no simulation) of a scene with overrides.
 pub fn theory(text: &str, overrides: &[&str]) -> Vec<Section> {
     plan(text, overrides)
