@@ -690,6 +690,16 @@ impl Reader<'_> {
         Error::input(format!("{}: missing key {path} ({what})", self.file))
     }
 
+    /// `path` given in a scene whose model does not use it; `users` names the
+    /// models that do (quoted), `why` (empty, or starting "; ") says more.
+    fn model_only(&self, path: &str, users: &str, model: ModelKind, why: &str) -> Error {
+        Error::input(format!(
+            "{}: {path} is only used by membrane.model = {users} (this scene's model is \"{}\"{why})",
+            self.at(path),
+            model.name()
+        ))
+    }
+
     fn bad(&self, path: &str, v: &Value, what: &str) -> Error {
         Error::input(format!(
             "{}: {path} = {}: must be {what}",
@@ -722,11 +732,9 @@ impl Reader<'_> {
     fn statics_path(&self, path: &str, model: ModelKind) -> Result<Option<String>> {
         match self.get(path) {
             None => Ok(None),
-            Some(_) if model != ModelKind::Tethered => Err(Error::input(format!(
-                "{}: {path} is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
-                self.at(path),
-                model.name()
-            ))),
+            Some(_) if model != ModelKind::Tethered => {
+                Err(self.model_only(path, "\"tethered\"", model, ""))
+            }
             Some(Value::String(s)) if !s.trim().is_empty() => Ok(Some(s.clone())),
             Some(v) => Err(self.bad(
                 path,
@@ -794,14 +802,12 @@ impl Reader<'_> {
         &self,
         path: &str,
         director: &Option<DirectorSpec>,
+        model: ModelKind,
         needs_dynamics: bool,
     ) -> Result<bool> {
         let Some(d) = director else {
             if self.lookup(path).is_some() {
-                return Err(Error::input(format!(
-                    "{}: {path} is only used by membrane.model = \"director\"",
-                    self.at(path)
-                )));
+                return Err(self.model_only(path, "\"director\"", model, ""));
             }
             return Ok(false);
         };
@@ -1198,11 +1204,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     }
     let friction_inplane = r.f64_opt("dynamics.friction_inplane", Range::Positive)?;
     if friction_inplane.is_some() && model != ModelKind::Tethered {
-        return Err(Error::input(format!(
-            "{}: dynamics.friction_inplane is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
-            r.at("dynamics.friction_inplane"),
-            model.name()
-        )));
+        return Err(r.model_only("dynamics.friction_inplane", "\"tethered\"", model, ""));
     }
     if friction_inplane.is_some() && !needs_fric {
         return Err(Error::input(format!(
@@ -1268,10 +1270,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         p == "integrated" || (p == "auto" && integrator.is_monte_carlo())
     } else {
         if r.lookup("dynamics.phonons").is_some() {
-            return Err(Error::input(format!(
-                "{}: dynamics.phonons is only used by membrane.model = \"tethered\"",
-                r.at("dynamics.phonons")
-            )));
+            return Err(r.model_only("dynamics.phonons", "\"tethered\"", model, ""));
         }
         false
     };
@@ -1322,7 +1321,8 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     let spectrum = if r.has_table("observe.spectrum")? {
         let every = r.u64("observe.spectrum.every", Some(1), 1, steps, "")?;
         let bins = r.bins("observe.spectrum.bins", Bins::Distinct)?;
-        let director = r.director_flag("observe.spectrum.director", &director_spec, false)?;
+        let director =
+            r.director_flag("observe.spectrum.director", &director_spec, model, false)?;
         Some(SpectrumSpec {
             every,
             bins,
@@ -1335,7 +1335,8 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         let (every, max_lag) = r.lagged("observe.correlation", steps)?;
         let default_bins = spectrum.as_ref().map(|s| s.bins).unwrap_or(Bins::Distinct);
         let bins = r.bins("observe.correlation.bins", default_bins)?;
-        let director = r.director_flag("observe.correlation.director", &director_spec, true)?;
+        let director =
+            r.director_flag("observe.correlation.director", &director_spec, model, true)?;
         let statics = r.statics_path("observe.correlation.statics", model)?;
         let z_q_min = r.f64_opt("observe.correlation.z_q_min", Range::Positive)?;
         let z_q_max = r.f64_opt("observe.correlation.z_q_max", Range::Positive)?;
@@ -1362,11 +1363,12 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         }
         let phonons = r.bool("observe.correlation.phonons", false)?;
         if phonons && model != ModelKind::Tethered {
-            return Err(Error::input(format!(
-                "{}: observe.correlation.phonons is only used by membrane.model = \"tethered\" (this scene's model is \"{}\"; it has no phonons)",
-                r.at("observe.correlation.phonons"),
-                model.name()
-            )));
+            return Err(r.model_only(
+                "observe.correlation.phonons",
+                "\"tethered\"",
+                model,
+                "; it has no phonons",
+            ));
         }
         Some(CorrelationSpec {
             every,
@@ -1383,11 +1385,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     };
     let flicker = if r.has_table("observe.flicker")? {
         if model != ModelKind::TwoSheet {
-            return Err(Error::input(format!(
-                "{}: observe.flicker is only used by membrane.model = \"two-sheet\" (this scene's model is \"{}\")",
-                r.at("observe.flicker"),
-                model.name()
-            )));
+            return Err(r.model_only("observe.flicker", "\"two-sheet\"", model, ""));
         }
         let every = r.u64("observe.flicker.every", Some(1), 1, steps, "")?;
         let most = (steps / every).min(4096);
@@ -1444,11 +1442,12 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         )?;
         let k_inplane = if r.get("observe.scattering.k_inplane").is_some() {
             if model != ModelKind::Tethered {
-                return Err(Error::input(format!(
-                    "{}: observe.scattering.k_inplane is only used by membrane.model = \"tethered\" (this scene's model is \"{}\"; its in-plane motion is not modelled)",
-                    r.at("observe.scattering.k_inplane"),
-                    model.name()
-                )));
+                return Err(r.model_only(
+                    "observe.scattering.k_inplane",
+                    "\"tethered\"",
+                    model,
+                    "; its in-plane motion is not modelled",
+                ));
             }
             Some(r.positive_list(
                 "observe.scattering.k_inplane",
@@ -1657,11 +1656,7 @@ fn read_two_sheet(
                 } else {
                     "\"two-sheet\""
                 };
-                return Err(Error::input(format!(
-                    "{}: {k} is only used by membrane.model = {users} (this scene's model is \"{}\")",
-                    r.at(k),
-                    model.name()
-                )));
+                return Err(r.model_only(k, users, model, ""));
             }
         }
         return Ok(None);
@@ -1830,11 +1825,7 @@ fn read_tethered(r: &Reader, model: ModelKind) -> Result<Option<TetheredSpec>> {
         }
         for k in ["membrane.lame_mu", "membrane.lame_lambda"] {
             if r.lookup(k).is_some() {
-                return Err(Error::input(format!(
-                    "{}: {k} is only used by membrane.model = \"tethered\" (this scene's model is \"{}\")",
-                    r.at(k),
-                    model.name()
-                )));
+                return Err(r.model_only(k, "\"tethered\"", model, ""));
             }
         }
         return Ok(None);
@@ -1876,11 +1867,7 @@ fn read_director(r: &Reader, model: ModelKind) -> Result<Option<DirectorSpec>> {
             "dynamics.director_inertia",
         ] {
             if r.lookup(k).is_some() {
-                return Err(Error::input(format!(
-                    "{}: {k} is only used by membrane.model = \"director\" (this scene's model is \"{}\")",
-                    r.at(k),
-                    model.name()
-                )));
+                return Err(r.model_only(k, "\"director\"", model, ""));
             }
         }
         return Ok(None);
