@@ -296,14 +296,52 @@ fn run(a: &RunArgs) -> Result<()> {
         }
         None => None,
     };
-    if resumed.is_none() && ckpt.exists() && !a.force {
-        return Err(Error::input(format!(
-            "{}: a checkpoint of an earlier run is there: go on with --resume {}, or pass --force to start again",
-            ckpt.display(),
-            ckpt.display()
-        )));
+    let scene_file = a.scene.scene.as_path();
+    let mut inputs = vec![(scene_file, "the scene file")];
+    let statics = [
+        plan.scene
+            .observe
+            .correlation
+            .as_ref()
+            .and_then(|c| c.statics.as_ref()),
+        plan.scene
+            .observe
+            .scattering
+            .as_ref()
+            .and_then(|c| c.statics.as_ref()),
+    ];
+    for s in statics.into_iter().flatten() {
+        inputs.push((Path::new(s), "the scene's statics file"));
+    }
+    let mut out_inputs = inputs.clone();
+    if let Some(r) = &a.resume {
+        out_inputs.push((r.as_path(), "the checkpoint to resume from"));
+    }
+    crate::io::refuse_input_as_output(&path, "--out", &out_inputs)?;
+    inputs.push((path.as_path(), "the output file"));
+    crate::io::refuse_input_as_output(&ckpt, "--checkpoint", &inputs)?;
+    crate::io::refuse_non_regular(&ckpt)?;
+    let resuming_here = a
+        .resume
+        .as_deref()
+        .is_some_and(|r| crate::io::same_file(r, &ckpt));
+    if ckpt.exists() && !resuming_here {
+        if !checkpoint::looks_like_checkpoint(&ckpt) {
+            return Err(Error::input(format!(
+                "{}: this file is in the way of the checkpoint and is not a flicker checkpoint; give --checkpoint another path (it is not overwritten, even with --force)",
+                ckpt.display()
+            )));
+        }
+        if resumed.is_none() && !a.force {
+            return Err(Error::input(format!(
+                "{}: a checkpoint of an earlier run is there: go on with --resume {}, or pass --force to start again",
+                ckpt.display(),
+                ckpt.display()
+            )));
+        }
     }
     crate::io::prepare_output(&path, a.force)?;
+    crate::io::refuse_non_regular(&path.with_extension("svg"))?;
     let total = plan.scene.run.steps.saturating_mul(reps.end - reps.start);
     let pb = if a.quiet {
         ProgressBar::hidden()
@@ -348,8 +386,8 @@ fn run(a: &RunArgs) -> Result<()> {
     }
     h5::write(&path, &m, &sections, a.force)?;
     write_figure(&plan, &outcome.sections, &path)?;
-    // The result supersedes the checkpoint.
-    if ckpt.exists() {
+    // The result supersedes the checkpoint (only ever a checkpoint is removed).
+    if checkpoint::looks_like_checkpoint(&ckpt) {
         let _ = std::fs::remove_file(&ckpt);
     }
     if a.quiet {
@@ -416,6 +454,7 @@ fn theory(a: &SceneArgs, out: Option<PathBuf>, force: bool) -> Result<()> {
     }
     let plan = load_plan(a)?;
     let path = out.unwrap_or_else(|| default_out(&plan, "-theory"));
+    crate::io::refuse_input_as_output(&path, "--out", &[(&a.scene, "the scene file")])?;
     crate::io::prepare_output(&path, force)?;
     let sections: Vec<_> = plan.observers.iter().map(|o| o.theory()).collect();
     let reps = 0..plan.scene.run.replicas;

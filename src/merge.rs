@@ -189,6 +189,11 @@ pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Resul
     if parts.is_empty() {
         return Err(Error::input("flicker merge: give at least one part file"));
     }
+    let inputs: Vec<_> = parts
+        .iter()
+        .map(|p| (p.as_path(), "one of the parts"))
+        .collect();
+    crate::io::refuse_input_as_output(out, "--out", &inputs)?;
     let mut ps: Vec<Part> = parts.iter().map(|p| open_part(p)).collect::<Result<_>>()?;
     let first = &ps[0];
     for p in &ps[1..] {

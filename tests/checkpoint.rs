@@ -403,6 +403,65 @@ fn wrong_checkpoints_are_refused_naming_the_reason() {
     );
 }
 
+/// --force overwrites earlier results and checkpoints, never an input and never a
+/// file that is not a checkpoint: a checkpoint path equal to the output, the
+/// scene or a foreign file is refused before the run, and an output that is the
+/// scene, a link or a FIFO too. Each refusal leaves the file as it was.
+#[test]
+fn checkpoint_and_output_paths_never_overwrite_inputs_or_foreign_files() {
+    let d = dir("paths");
+    let scene = std::fs::read(d.join("scene.toml")).unwrap();
+    let run = |extra: &[&str]| {
+        let mut a = vec!["run", "scene.toml", "--quiet", "--set", "run.steps=300"];
+        a.extend_from_slice(extra);
+        a.push("--force");
+        flicker(&d, &a)
+    };
+    refused(
+        &run(&["--out", "x.h5", "--checkpoint", "x.h5"]),
+        &["--checkpoint names the output file"],
+    );
+    refused(
+        &run(&["--out", "x.h5", "--checkpoint", "./scene.toml"]),
+        &["--checkpoint names the scene file"],
+    );
+    refused(
+        &run(&["--out", "scene.toml"]),
+        &["--out names the scene file"],
+    );
+    refused(
+        &flicker(
+            &d,
+            &["theory", "scene.toml", "--out", "scene.toml", "--force"],
+        ),
+        &["--out names the scene file"],
+    );
+    std::fs::write(d.join("notes.txt"), b"precious").unwrap();
+    refused(
+        &run(&["--out", "x.h5", "--checkpoint", "notes.txt"]),
+        &["notes.txt", "not a flicker checkpoint", "not overwritten"],
+    );
+    assert_eq!(std::fs::read(d.join("notes.txt")).unwrap(), b"precious");
+    assert_eq!(std::fs::read(d.join("scene.toml")).unwrap(), scene);
+    std::os::unix::fs::symlink(d.join("target.h5"), d.join("link.h5")).unwrap();
+    refused(&run(&["--out", "link.h5"]), &["link.h5", "symbolic link"]);
+    assert!(d.join("link.h5").is_symlink() && !d.join("target.h5").exists());
+    assert!(
+        Command::new("mkfifo")
+            .arg(d.join("fifo"))
+            .status()
+            .unwrap()
+            .success()
+    );
+    refused(&run(&["--out", "fifo"]), &["fifo", "not a regular file"]);
+    std::fs::create_dir(d.join("folder.h5")).unwrap();
+    refused(&run(&["--out", "folder.h5"]), &["folder.h5", "a folder"]);
+    // A finished run removes its own checkpoint path's checkpoint, nothing else.
+    ok(run(&["--out", "y.h5"]));
+    assert!(d.join("y.h5").exists() && !d.join("y.h5.checkpoint").exists());
+    assert!(!d.join("x.h5").exists());
+}
+
 /// The tethered model through checkpoints: the nonlinear integrator's forced twin
 /// (response), the normal and in-plane scattering windows and the Monte Carlo
 /// acceptance counts (the sampler observer) resume

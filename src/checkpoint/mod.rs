@@ -104,6 +104,16 @@ pub struct Loaded {
 
 /// Read a checkpoint; refuse anything that is not a whole checkpoint of this
 /// format and version (exit 2; an unreadable file is exit 1).
+/// Whether the file at `path` starts like a flicker checkpoint (complete or not).
+pub fn looks_like_checkpoint(path: &Path) -> bool {
+    use std::io::Read;
+    let mut head = vec![0u8; MAGIC.len()];
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .is_ok()
+        && head == MAGIC
+}
+
 pub fn read(path: &Path) -> Result<Loaded> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path)

@@ -370,6 +370,7 @@ pub fn run(a: &FitArgs) -> Result<()> {
         rows_kept: inp.rows.len(),
     };
     if let Some(out) = &a.out {
+        crate::io::refuse_input_as_output(out, "--out", &[(&a.input, "the input table")])?;
         if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| {
                 Error::runtime(format!("{}: cannot create the folder: {e}", dir.display()))

@@ -16,9 +16,66 @@ pub fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
-/// Before a run, not after it: refuse to overwrite without --force, create the
-/// output's folder, and check that a file can be written there.
+/// Where a path leads once links and `..` are resolved; for a file not made yet,
+/// its resolved folder joined with its name. Two paths name one file iff these agree.
+fn resolved(p: &Path) -> Option<PathBuf> {
+    if let Ok(c) = std::fs::canonicalize(p) {
+        return Some(c);
+    }
+    let name = p.file_name()?;
+    let dir = match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    Some(std::fs::canonicalize(dir).ok()?.join(name))
+}
+
+/// Whether two paths name the same file (existing or not).
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    matches!((resolved(a), resolved(b)), (Some(x), Some(y)) if x == y)
+}
+
+/// Refuse an output path that names one of the command's inputs (`what` says
+/// which): --force overwrites earlier outputs, never what the command reads.
+pub fn refuse_input_as_output(out: &Path, flag: &str, inputs: &[(&Path, &str)]) -> Result<()> {
+    match inputs.iter().find(|(p, _)| same_file(out, p)) {
+        Some((p, what)) => Err(Error::input(format!(
+            "{}: {flag} names {what} ({}); give {flag} another path",
+            out.display(),
+            p.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// Refuse to write over anything but a plain file: an atomic write renames a new
+/// file into place, which would replace a link, device or FIFO instead of
+/// writing through it.
+pub fn refuse_non_regular(path: &Path) -> Result<()> {
+    let Ok(m) = std::fs::symlink_metadata(path) else {
+        return Ok(());
+    };
+    let t = m.file_type();
+    let kind = if t.is_file() {
+        return Ok(());
+    } else if t.is_dir() {
+        "a folder"
+    } else if t.is_symlink() {
+        "a symbolic link (give the path it points to)"
+    } else {
+        "a device, FIFO or socket"
+    };
+    Err(Error::input(format!(
+        "{}: not a regular file but {kind}; flicker writes only over regular files",
+        path.display()
+    )))
+}
+
+/// Before a run, not after it: refuse to overwrite without --force (and anything
+/// but a regular file even with it), create the output's folder, and check that a
+/// file can be written there.
 pub fn prepare_output(path: &Path, force: bool) -> Result<()> {
+    refuse_non_regular(path)?;
     if path.exists() && !force {
         return Err(Error::input(format!(
             "{}: output exists; pass --force to overwrite or --out to choose another file",
@@ -90,6 +147,7 @@ pub fn now_iso8601() -> String {
 
 /// Write a text file atomically (temporary name, fsync, rename).
 pub fn write_text(path: &Path, text: &str) -> Result<()> {
+    refuse_non_regular(path)?;
     let tmp = temp_path(path);
     std::fs::write(&tmp, text).map_err(|e| Error::runtime(format!("{}: {e}", path.display())))?;
     commit(&tmp, path)
