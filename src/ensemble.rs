@@ -133,7 +133,9 @@ pub fn run_with(
                 };
                 if rep.advance(plan, progress, &pause)? {
                     let r = rep.index;
-                    Ok(Slot::Done(r, rep.finish()))
+                    let series = rep.finish();
+                    refuse_frozen_sampler(plan, r, &series)?;
+                    Ok(Slot::Done(r, series))
                 } else {
                     Ok(Slot::Running(rep))
                 }
@@ -368,6 +370,22 @@ impl<'p> Replica<'p> {
         }
         Ok(rep)
     }
+}
+
+/// A Metropolis-adjusted replica that accepted none of its moves recorded its start
+/// state over and over: that is no sample of the law, whatever its error bars say.
+fn refuse_frozen_sampler(plan: &Plan, replica: u64, series: &[SeriesSet]) -> Result<()> {
+    for (o, s) in plan.observers.iter().zip(series) {
+        if o.name() == "sampler" && s.n_samples() > 0 && s.parts[0].mean()[0] == 0.0 {
+            return Err(Error::runtime(format!(
+                "{}: replica {replica}: the {} sampler accepted none of its moves at dynamics.dt = {:e}, so it never left its start state; lower dynamics.dt (no result written)",
+                plan.scene.file,
+                plan.integrator.name(),
+                plan.scene.dynamics.dt
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Stops a run whose state is not finite or has grown past physical bounds: a

@@ -690,6 +690,35 @@ impl Reader<'_> {
         Error::input(format!("{}: missing key {path} ({what})", self.file))
     }
 
+    /// A fit window over a grid of lags or frequencies (ascending): refused,
+    /// naming the end(s) the scene gave, unless at least 2 grid points lie in it.
+    fn fit_window(
+        &self,
+        keys: (&str, &str),
+        given: (Option<f64>, Option<f64>),
+        grid: &[f64],
+        what: &str,
+    ) -> Result<()> {
+        let lo = given.0.unwrap_or(f64::NEG_INFINITY);
+        let hi = given.1.unwrap_or(f64::INFINITY);
+        let inside = grid.iter().filter(|&&x| x >= lo && x <= hi).count();
+        if inside >= 2 || (given.0.is_none() && given.1.is_none()) {
+            return Ok(());
+        }
+        let key = if given.0.is_some() { keys.0 } else { keys.1 };
+        let v = self.lookup(key).expect("a given end");
+        Err(self.bad(
+            key,
+            v,
+            &format!(
+                "a bound that leaves at least 2 {what} in the fit window ({} of them, {:.4e} .. {:.4e}; {inside} inside)",
+                grid.len(),
+                grid.first().copied().unwrap_or(f64::NAN),
+                grid.last().copied().unwrap_or(f64::NAN),
+            ),
+        ))
+    }
+
     /// `path` given in a scene whose model does not use it; `users` names the
     /// models that do (quoted), `why` (empty, or starting "; ") says more.
     fn model_only(&self, path: &str, users: &str, model: ModelKind, why: &str) -> Error {
@@ -1040,6 +1069,9 @@ fn presampling(
     Ok((n, dt, steps))
 }
 
+/// Smallest step force of the response observer, in thermal rms units.
+const MIN_RESPONSE_AMPLITUDE: f64 = 1e-6;
+
 /// Largest grid side accepted before the memory check even starts.
 pub const MAX_N: u64 = 1 << 16;
 
@@ -1234,6 +1266,14 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         Range::Positive,
         "time step, time units",
     )?;
+    if integrator == IntegratorKind::Hmc && dt >= 2.0 {
+        let v = r.lookup("dynamics.dt").unwrap();
+        return Err(r.bad(
+            "dynamics.dt",
+            v,
+            "a finite number in (0, 2) for hmc: leapfrog of the Fourier-accelerated harmonic modes (frequency 1) is unstable from dt = 2",
+        ));
+    }
     let allow_unstable = r.bool("dynamics.allow_unstable", false)?;
     // Leapfrog steps per HMC trajectory: by default a quarter period of the
     // Fourier-accelerated harmonic motion (every mode's frequency is 1).
@@ -1419,6 +1459,17 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
                 &format!("> observe.flicker.fit_omega_min = {a:e}"),
             ));
         }
+        let w1 = 2.0 * std::f64::consts::PI / (segment as f64 * every as f64 * dt);
+        let omegas: Vec<f64> = (1..=segment / 2).map(|k| k as f64 * w1).collect();
+        r.fit_window(
+            (
+                "observe.flicker.fit_omega_min",
+                "observe.flicker.fit_omega_max",
+            ),
+            (fit_omega_min, fit_omega_max),
+            &omegas,
+            "frequencies 2 pi k/(segment every dt)",
+        )?;
         Some(FlickerSpec {
             every,
             segment,
@@ -1470,6 +1521,17 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
                 &format!("> observe.scattering.fit_t_min = {a:e}"),
             ));
         }
+        let lag = every as f64 * dt;
+        let lags: Vec<f64> = (1..=max_lag).map(|l| l as f64 * lag).collect();
+        r.fit_window(
+            (
+                "observe.scattering.fit_t_min",
+                "observe.scattering.fit_t_max",
+            ),
+            (fit_t_min, fit_t_max),
+            &lags,
+            "lags l every dt (l = 1 .. max_lag)",
+        )?;
         let statics = r.statics_path("observe.scattering.statics", model)?;
         Some(ScatteringSpec {
             k,
@@ -1485,6 +1547,16 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
     };
     let response = if r.has_table("observe.response")? {
         let amplitude = r.f64("observe.response.amplitude", Some(0.1), Range::Positive, "")?;
+        if amplitude < MIN_RESPONSE_AMPLITUDE {
+            let v = r.lookup("observe.response.amplitude").unwrap();
+            return Err(r.bad(
+                "observe.response.amplitude",
+                v,
+                &format!(
+                    ">= {MIN_RESPONSE_AMPLITUDE:e}: the response is the difference of two trajectories sharing their noise, and round-off (~1e-16 of the thermal rms) must stay negligible against it"
+                ),
+            ));
+        }
         let (every, max_lag) = r.lagged("observe.response", steps)?;
         let q_min = r.f64("observe.response.q_min", Some(0.0), Range::NonNegative, "")?;
         let q_max = r.f64(

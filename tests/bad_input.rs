@@ -456,6 +456,26 @@ const CASES: &[(&str, &str, &str)] = &[
         "etd2_elastic_surface.toml:13:",
     ),
     (
+        "scattering_fit_window.toml",
+        "observe.scattering.fit_t_min = 1000000.0: must be a bound that leaves at least 2 lags",
+        "(100 of them, 5.0000e-1 .. 5.0000e1; 0 inside)",
+    ),
+    (
+        "flicker_fit_window.toml",
+        "observe.flicker.fit_omega_min = 1000000000.0: must be a bound that leaves at least 2 frequencies",
+        "flicker_fit_window.toml:28:",
+    ),
+    (
+        "response_tiny_amplitude.toml",
+        "observe.response.amplitude = 1e-17: must be >= 1e-6",
+        "response_tiny_amplitude.toml:17:",
+    ),
+    (
+        "hmc_dt_two.toml",
+        "dynamics.dt = 2.0: must be a finite number in (0, 2) for hmc",
+        "hmc_dt_two.toml:16:",
+    ),
+    (
         "hmc_steps_without_hmc.toml",
         "dynamics.hmc_steps is only used by dynamics.integrator = \"hmc\"",
         "hmc_steps_without_hmc.toml:15:",
@@ -935,6 +955,45 @@ fn existing_output_needs_force() {
         .filter(|f| f.starts_with('.'))
         .collect();
     assert!(temps.is_empty(), "temporary files left: {temps:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// An hmc chain that accepts none of its moves never leaves its start state: exit 1
+/// naming the replica and dynamics.dt, and no result file (the step is below the
+/// harmonic limit 2, but the start, a harmonic draw of a strongly nonlinear sheet,
+/// is rejected by every trajectory).
+#[test]
+fn a_sampler_that_never_moves_writes_no_result() {
+    let dir = temp_dir("frozen");
+    let scene = dir.join("frozen.toml");
+    let text = std::fs::read_to_string(scene_path("hmc_dt_two.toml"))
+        .unwrap()
+        .replace("dt = 2.0", "dt = 1.9\nhmc_steps = 3")
+        .replace(
+            "lame_mu = 1.0\nlame_lambda = 1.0",
+            "lame_mu = 100.0\nlame_lambda = 100.0\nkT = 100.0",
+        );
+    std::fs::write(&scene, text).unwrap();
+    let out = dir.join("frozen.h5");
+    let o = flicker(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_fails(
+        &o,
+        1,
+        &[
+            "replica 0",
+            "accepted none of its moves",
+            "dynamics.dt = 1.9e0",
+            "lower dynamics.dt",
+        ],
+        "frozen hmc chain",
+    );
+    assert!(!out.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

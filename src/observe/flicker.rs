@@ -100,8 +100,19 @@ impl FlickerSpec {
             }
         }
         let xi_theory = p.iter().zip(&s2).map(|(a, b)| (a / b).sqrt()).collect();
-        let w_lo = omega[1.max(nf / 32)];
-        let w_hi = omega[(nf / 4).max(2).min(nf - 1)];
+        // A default end that would invert a window the scene bounds on one side
+        // falls back to the grid's end.
+        let (w_lo, w_hi) = (omega[1.max(nf / 32)], omega[(nf / 4).max(2).min(nf - 1)]);
+        let w_lo = if fit.1.is_some_and(|b| b <= w_lo) {
+            omega[1]
+        } else {
+            w_lo
+        };
+        let w_hi = if fit.0.is_some_and(|a| a >= w_hi) {
+            omega[nf - 1]
+        } else {
+            w_hi
+        };
         let windows = n_obs / n as u64;
         FlickerSpec {
             component,

@@ -109,10 +109,25 @@ impl ScatteringSpec {
         let msd_theory = super::msd::finite_box_msd(ms, &corr, max_lag, dt_lag);
         // Default window: well inside 1/Gamma(q_max) .. 1/Gamma(q_min), clipped to the lags.
         let (slow, fast) = rates;
+        // A default end that would invert a window the scene bounds on one side
+        // falls back to the lags' end.
+        let last = max_lag as f64 * dt_lag;
         let auto = (3.0 / fast, 1.0 / (3.0 * slow));
+        let auto = (
+            if window.1.is_some_and(|b| b <= auto.0) {
+                dt_lag
+            } else {
+                auto.0
+            },
+            if window.0.is_some_and(|a| a >= auto.1) {
+                last
+            } else {
+                auto.1
+            },
+        );
         let fit_t = (
             window.0.unwrap_or(auto.0).max(dt_lag),
-            window.1.unwrap_or(auto.1).min(max_lag as f64 * dt_lag),
+            window.1.unwrap_or(auto.1).min(last),
         );
         let window_doc = format!(
             "{} .. {} ({}; 1/Gamma(q_max) = {:.3e}, 1/Gamma(q_min) = {:.3e})",
