@@ -44,6 +44,10 @@ impl Stepping {
     }
 }
 
+/// The range of a mode's thermal variance a plan accepts: the spectra square the
+/// samples and their errors square the spectra.
+const VARIANCE_RANGE: (f64, f64) = (1e-100, 1e100);
+
 pub struct Plan {
     pub scene: Scene,
     pub model: Box<dyn Model>,
@@ -199,6 +203,42 @@ impl Plan {
         })?;
         let kt = model.kt();
         let dt = scene.dynamics.dt;
+        let mut inv_var = vec![Vec::new(); model.components().len()];
+        for op in &ops {
+            let dim = op.energy.dim;
+            for (i, &c) in op.comps.iter().enumerate() {
+                inv_var[c] = (0..ms.len())
+                    .map(|m| {
+                        let s = op
+                            .energy
+                            .get(m)
+                            .spd_inverse()
+                            .expect("checked in block_ops");
+                        1.0 / (kt * ms.area * s.a[i][i])
+                    })
+                    .collect();
+            }
+            debug_assert!(dim == op.comps.len());
+        }
+        // Spectra square the samples and their errors square the spectra: every
+        // mode's thermal variance must leave room for both.
+        for (c, iv) in inv_var.iter().enumerate() {
+            if let Some(m) = iv
+                .iter()
+                .position(|&x| !(VARIANCE_RANGE.0..=VARIANCE_RANGE.1).contains(&(1.0 / x)))
+            {
+                return Err(Error::input(format!(
+                    "{}: the thermal variance of {} at k = {:?} (|q| = {:.4e}) is {:.3e}, outside [{:e}, {:e}]: its squares would leave floating-point range; choose units in which membrane.kT, membrane.kappa and box.length are nearer 1",
+                    scene.file,
+                    model.components()[c],
+                    ms.k[m],
+                    ms.q[m],
+                    1.0 / iv[m],
+                    VARIANCE_RANGE.0,
+                    VARIANCE_RANGE.1
+                )));
+            }
+        }
         let (mut slowest, mut stiffest) = ((f64::INFINITY, 0), (0.0, 0));
         for op in &ops {
             let dim = op.energy.dim;
@@ -806,23 +846,6 @@ impl Plan {
             }));
         }
         let slaved = SlavedDraw::new(&model.slaved(), &ms);
-        let mut inv_var = vec![Vec::new(); model.components().len()];
-        for op in &ops {
-            let dim = op.energy.dim;
-            for (i, &c) in op.comps.iter().enumerate() {
-                inv_var[c] = (0..ms.len())
-                    .map(|m| {
-                        let s = op
-                            .energy
-                            .get(m)
-                            .spd_inverse()
-                            .expect("checked in block_ops");
-                        1.0 / (kt * ms.area * s.a[i][i])
-                    })
-                    .collect();
-            }
-            debug_assert!(dim == op.comps.len());
-        }
         // An explicit scheme's stationary variance exceeds the exact one by at most
         // 1/(1 - x/2) (EM) at the stiffest mode; a million times that is no fluctuation.
         let bias = if kind.is_explicit() && stiffest.0 * dt < 2.0 {

@@ -645,7 +645,8 @@ impl Range {
     }
 }
 
-/// Largest positive float a scene may give: leaves room for products of two.
+/// Largest positive float a scene may give (its inverse the smallest nonzero
+/// magnitude): leaves room for products of two.
 const BIG: f64 = 1e150;
 
 struct Reader<'a> {
@@ -746,9 +747,13 @@ impl Reader<'_> {
             Value::Integer(i) => *i as f64,
             _ => return Err(self.bad(path, v, &range.describe())),
         };
-        if !x.is_finite() || x.abs() > BIG || !range.contains(x) {
+        let tiny = x != 0.0 && x.abs() < 1.0 / BIG;
+        if !x.is_finite() || x.abs() > BIG || tiny || !range.contains(x) {
             let extra = if x.is_finite() && x.abs() > BIG {
                 format!(" with |x| <= {BIG:e}")
+            } else if tiny && range.contains(x) {
+                let zero = if range.contains(0.0) { "= 0 or " } else { "" };
+                format!(" with |x| {zero}>= {:e}", 1.0 / BIG)
             } else {
                 String::new()
             };

@@ -471,6 +471,16 @@ const CASES: &[(&str, &str, &str)] = &[
         "response_tiny_amplitude.toml:17:",
     ),
     (
+        "variance_overflow.toml",
+        "the thermal variance of h at k = (1, 0) (|q| = 3.1416e-2) is 4.106e160, outside [1e-100, 1e100]",
+        "choose units",
+    ),
+    (
+        "kappa_subnormal.toml",
+        "membrane.kappa = 5e-324: must be a finite number > 0 with |x| >= 1e-150",
+        "kappa_subnormal.toml:4:",
+    ),
+    (
         "hmc_dt_two.toml",
         "dynamics.dt = 2.0: must be a finite number in (0, 2) for hmc",
         "hmc_dt_two.toml:16:",
