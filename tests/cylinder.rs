@@ -193,3 +193,57 @@ fn theory_prints_table_i() {
     }
     assert!(!data(&o, "rate_theory").is_empty());
 }
+
+/// A long deterministic run (fuzz D4: 20000 steps, where 28 of 43 amplitudes
+/// would underflow): every rate is finite and equals eq. 24, each measured over
+/// the steps before its amplitude left [1e-290, 1e290] (/modes/lag, reported).
+#[test]
+fn long_deterministic_run_measures_before_underflow() {
+    let (o, p) = run(
+        &config("cylinder-relax.toml"),
+        "relax-long",
+        &["run.steps=20000"],
+    );
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!text.contains(" inf") && !text.contains("NaN"), "{text}");
+    assert!(
+        text.contains("measured over fewer than run.steps = 20000"),
+        "{text}"
+    );
+    let (r, t) = (data(&p, "rate"), data(&p, "rate_theory"));
+    for (a, b) in r.iter().zip(&t) {
+        assert!(a.is_finite() && (a / b - 1.0).abs() < 1e-9, "{a} vs {b}");
+    }
+}
+
+/// A deterministic dt at which a mode's amplitude underflows in one step is
+/// refused before running (exit 2, one line naming dynamics.dt and the limit).
+#[test]
+fn deterministic_dt_beyond_floating_range_refused() {
+    for cmd in ["run", "check"] {
+        let o = out("relax-dt");
+        let mut a = vec![
+            cmd,
+            "--set",
+            "cylinder.max_n=64",
+            "--set",
+            "dynamics.dt=1e-4",
+        ];
+        let scene = config("cylinder-relax.toml");
+        a.insert(1, &scene);
+        if cmd == "run" {
+            a.extend(["--out", o.to_str().unwrap(), "--force"]);
+        }
+        let r = flicker(&a);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{cmd}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(
+            err.contains("dynamics.dt = 1e-4: must be < ln(1e290)/|rate|")
+                && err.contains("(64, 8)")
+                && err.contains("cylinder-relax.toml"),
+            "{err}"
+        );
+    }
+}

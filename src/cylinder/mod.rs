@@ -82,11 +82,43 @@ pub fn stability(s: &CylinderScene, modes: &[Mode], allow: bool) -> Result<Optio
     }
 }
 
+/// A deterministic run measures each mode's rate from its amplitude while that
+/// stays in [FLOOR, 1/FLOOR]; refuse (exit 2) a dt at which a mode leaves it in the
+/// first step (|rate dt| > ln(1/FLOOR) = 667.7), naming the fastest mode.
+pub fn deterministic_range(s: &CylinderScene, modes: &[Mode]) -> Result<()> {
+    if !s.deterministic {
+        return Ok(());
+    }
+    let Some(m) = modes
+        .iter()
+        .max_by(|a, b| a.rate.abs().total_cmp(&b.rate.abs()))
+    else {
+        return Ok(());
+    };
+    let step = (-m.rate * s.dt).exp();
+    if (sim::FLOOR..=1.0 / sim::FLOOR).contains(&step) {
+        return Ok(());
+    }
+    let limit = (1.0 / sim::FLOOR).ln();
+    Err(Error::input(format!(
+        "{}: dynamics.dt = {:e}: must be < ln(1e290)/|rate| = {:.6e} for a deterministic run (run.initial = \"perturbed\"): mode (n, m) = ({}, {}) with rate {:.6e} changes its amplitude by exp(-rate dt) = {:e} in one step, outside the range {} over which rates are measured at full floating-point precision",
+        s.file,
+        s.dt,
+        limit / m.rate.abs(),
+        m.n,
+        m.m,
+        m.rate,
+        step,
+        sim::RANGE
+    )))
+}
+
 /// `flicker check` for a cylinder scene.
 pub fn check(path: &Path, set: &[String]) -> Result<()> {
     let s = load_cylinder(path, set)?;
     let modes = sim::modes(&s);
     stability(&s, &modes, false)?;
+    deterministic_range(&s, &modes)?;
     print!("{}", describe(&s, &modes));
     Ok(())
 }
@@ -266,6 +298,7 @@ pub fn run(
         // Noise would only add a random start to the exponential growth.
         s.deterministic = true;
     }
+    deterministic_range(&s, &modes)?;
     let out = out.unwrap_or_else(|| Path::new("results").join(format!("{}.h5", s.name)));
     crate::io::prepare_output(&out, force)?;
     let start = std::time::Instant::now();
@@ -275,12 +308,24 @@ pub fn run(
         .iter()
         .map(|m| spectrum_theory(&s, m.n, m.q))
         .collect();
+    // Deterministic: /modes/lag holds the steps each rate was measured over.
+    let mut lags: Vec<u64> = modes.iter().map(|m| m.lag as u64).collect();
     let (rate, rate_err, sp, sp_err) = if s.deterministic {
-        let t_end = s.steps as f64 * s.dt;
-        let rate: Vec<f64> = modes
-            .iter()
-            .map(|m| -sim::deterministic(&s, m).ln() / t_end)
-            .collect();
+        let mut rate = Vec::with_capacity(modes.len());
+        for (j, m) in modes.iter().enumerate() {
+            let (x, k) = sim::deterministic(&s, m);
+            if k == 0 {
+                // deterministic_range refuses such a scene; never divide by zero steps.
+                return Err(Error::runtime(format!(
+                    "mode (n, m) = ({}, {}): its amplitude leaves {} in the first step; no rate measured",
+                    m.n,
+                    m.m,
+                    sim::RANGE
+                )));
+            }
+            lags[j] = k;
+            rate.push(-x.ln() / (k as f64 * s.dt));
+        }
         let n = modes.len();
         (rate, vec![0.0; n], vec![f64::NAN; n], vec![f64::NAN; n])
     } else {
@@ -300,6 +345,17 @@ pub fn run(
             "deterministic: largest relative difference of measured and eq. 24 rates {worst:.2e}"
         );
         sec.attrs.push(("rate_max_rel_diff".into(), worst));
+        let short = lags.iter().filter(|&&k| k < s.steps).count();
+        if short > 0 {
+            let _ = writeln!(
+                report,
+                "deterministic: {short} of {} modes measured over fewer than run.steps = {} steps (down to {}; /modes/lag): their amplitude would have left {}, where floating point keeps full precision",
+                modes.len(),
+                s.steps,
+                lags.iter().min().copied().unwrap_or(0),
+                sim::RANGE
+            );
+        }
     } else {
         let zr: Vec<f64> = (0..modes.len())
             .map(|j| (rate[j] - th[j]) / rate_err[j])
@@ -343,10 +399,7 @@ pub fn run(
     sec.datasets.push(("rate_err".into(), Data::F64(rate_err)));
     sec.datasets.push(("S".into(), Data::F64(sp)));
     sec.datasets.push(("S_err".into(), Data::F64(sp_err)));
-    sec.datasets.push((
-        "lag".into(),
-        Data::U64(modes.iter().map(|m| m.lag as u64).collect()),
-    ));
+    sec.datasets.push(("lag".into(), Data::U64(lags)));
     sec.report = report.clone();
     let mut m = meta(&s);
     m.numbers

@@ -124,14 +124,30 @@ pub fn ensemble(s: &CylinderScene, modes: &[Mode]) -> Vec<Vec<Sums>> {
         .collect()
 }
 
-/// Deterministic run from amplitude 1: the amplitude after every step.
-pub fn deterministic(s: &CylinderScene, md: &Mode) -> f64 {
+/// A deterministic amplitude is used only while it stays in [FLOOR, 1/FLOOR]:
+/// normal floats (down to 2.2e-308) carry full precision, and 1e-290 leaves a
+/// margin of 1e18 above the subnormal range (where precision is lost, then the
+/// amplitude underflows to 0) and below overflow.
+pub const FLOOR: f64 = 1e-290;
+/// [FLOOR, 1/FLOOR] as printed in messages.
+pub const RANGE: &str = "[1e-290, 1e290]";
+
+/// Deterministic run from amplitude 1: the amplitude after each step, for
+/// `run.steps` steps or, for a mode that would leave [FLOOR, 1/FLOOR] earlier,
+/// up to the last step inside it. Returns (amplitude, steps taken).
+pub fn deterministic(s: &CylinderScene, md: &Mode) -> (f64, u64) {
     let decay = (-md.rate * s.dt).exp();
     let mut x = 1.0f64;
-    for _ in 0..s.steps {
-        x *= decay;
+    let mut k = 0;
+    while k < s.steps {
+        let next = x * decay;
+        if !(FLOOR..=1.0 / FLOOR).contains(&next) {
+            break;
+        }
+        x = next;
+        k += 1;
     }
-    x
+    (x, k)
 }
 
 /// Measured rate and spectrum of each mode with their errors (jackknife over
