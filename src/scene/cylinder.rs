@@ -112,6 +112,12 @@ fn read(r: &Reader, name: &str, overrides: &[String]) -> Result<CylinderScene> {
     let length = r.f64("cylinder.length", None, Range::Positive, "cylinder length")?;
     let max_n = r.u64("cylinder.max_n", Some(3), 0, MAX_N, "")?;
     let max_m = r.u64("cylinder.max_m", Some(4), 0, MAX_M, "")?;
+    if max_m == 0 && max_n <= 1 && area_conservation {
+        return Err(Error::input(format!(
+            "{}: cylinder.max_n = {max_n}, cylinder.max_m = 0: no modes to run (with m = 0 only n = 0..{max_n}: (0, 0) is frozen by membrane.area_conservation = true and (1, 0) is a rigid translation); raise cylinder.max_m to at least 1 or cylinder.max_n to at least 2",
+            r.at("cylinder.max_m")
+        )));
+    }
     r.choice("dynamics.kinetics", &["rouse"], Some("rouse"), "kinetics")?;
     let friction = r.f64(
         "dynamics.friction",
