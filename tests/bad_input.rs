@@ -1389,6 +1389,11 @@ const CYLINDER_CASES: &[(&str, &str, &str)] = &[
     ("box_table.toml", "box is not used", "box_table.toml:8:"),
     ("one_replica.toml", "run.replicas = 1", "at least 2"),
     (
+        "steps_too_few.toml",
+        "steps_too_few.toml:20: run.steps = 1: must be at least 4 for a stochastic cylinder run",
+        "rate estimator",
+    ),
+    (
         "no_modes.toml",
         "no_modes.toml:12: cylinder.max_n = 0, cylinder.max_m = 0: no modes to run",
         "raise cylinder.max_m to at least 1 or cylinder.max_n to at least 2",

@@ -247,3 +247,30 @@ fn deterministic_dt_beyond_floating_range_refused() {
         );
     }
 }
+
+/// A stochastic run whose fastest modes relax in much less than one step (rate x
+/// dt up to ~85 at dt = 1) has no measurable lagged correlation: exit 1 naming the
+/// mode, no result file, instead of NaN rates.
+#[test]
+fn unmeasurable_rate_fails_without_result() {
+    let o = out("stoch-coarse");
+    let _ = std::fs::remove_file(&o);
+    let r = flicker(&[
+        "run",
+        &config("cylinder.toml"),
+        "--set",
+        "dynamics.dt=1.0",
+        "--set",
+        "run.steps=200",
+        "--out",
+        o.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(1), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("rate not measurable") && err.contains("mode (n, m) = ("),
+        "{err}"
+    );
+    assert!(!o.exists());
+}

@@ -330,7 +330,7 @@ pub fn run(
         (rate, vec![0.0; n], vec![f64::NAN; n], vec![f64::NAN; n])
     } else {
         let reps = sim::ensemble(&s, &modes);
-        let m = sim::measure(&s, &modes, &reps);
+        let m = sim::measure(&s, &modes, &reps)?;
         (m.rate, m.rate_err, m.s, m.s_err)
     };
     let mut report = String::new();

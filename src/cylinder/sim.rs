@@ -4,6 +4,7 @@
 //! observers and checkpoints assume a square box of q vectors.
 
 use super::theory::{is_kept, mobility, stiffness};
+use crate::error::{Error, Result};
 use crate::noise::Noise;
 use crate::scene::cylinder::CylinderScene;
 use rayon::prelude::*;
@@ -46,6 +47,7 @@ pub fn modes(s: &CylinderScene) -> Vec<Mode> {
             };
             // About one relaxation time, so the lagged correlation is near 1/e.
             let lag = (1.0 / (rate.abs() * s.dt)).round().clamp(1.0, 10_000.0) as usize;
+            // Stochastic runs have steps >= 4 (MIN_STEPS), so this is >= 1 there.
             let lag = lag.min((s.steps as usize / 4).max(1));
             out.push(Mode {
                 n,
@@ -159,7 +161,10 @@ pub struct Measured {
     pub s_err: Vec<f64>,
 }
 
-pub fn measure(s: &CylinderScene, modes: &[Mode], reps: &[Vec<Sums>]) -> Measured {
+/// Fails (exit 1) when a mode's lagged correlation, in the whole ensemble or with
+/// one replica left out, is not positive: its rate cannot be measured (the lag is
+/// many relaxation times, so the correlation is all noise).
+pub fn measure(s: &CylinderScene, modes: &[Mode], reps: &[Vec<Sums>]) -> Result<Measured> {
     let nr = reps.len() as f64;
     let mut m = Measured {
         rate: vec![],
@@ -184,8 +189,18 @@ pub fn measure(s: &CylinderScene, modes: &[Mode], reps: &[Vec<Sums>]) -> Measure
             .collect();
         let jm = jk.iter().sum::<f64>() / nr;
         let jv = (nr - 1.0) / nr * jk.iter().map(|x| (x - jm).powi(2)).sum::<f64>();
+        if !full.is_finite() || !jv.is_finite() {
+            return Err(Error::runtime(format!(
+                "mode (n, m) = ({}, {}): rate not measurable: the correlation of amplitudes {} step(s) apart is {:.3e} of its lag-0 value over the ensemble (or with one replica left out it is <= 0), rate x dt = {:.3e}; take a smaller dynamics.dt, or more run.steps or run.replicas",
+                md.n,
+                md.m,
+                md.lag,
+                num / den,
+                md.rate * s.dt
+            )));
+        }
         m.rate.push(full);
         m.rate_err.push(jv.sqrt());
     }
-    m
+    Ok(m)
 }

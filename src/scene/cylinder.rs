@@ -8,6 +8,9 @@ use std::path::Path;
 /// Largest mode indices: the run keeps one state per (n, m) and per replica.
 pub const MAX_N: u64 = 64;
 pub const MAX_M: u64 = 256;
+/// Fewest steps of a stochastic run: the rate estimator's lag is at least 1 step
+/// and at most steps/4, so that most of the run gives lagged products.
+pub const MIN_STEPS: u64 = 4;
 
 /// A validated cylinder scene (lengths in the units of `cylinder.radius`).
 #[derive(Clone, Debug)]
@@ -136,6 +139,14 @@ fn read(r: &Reader, name: &str, overrides: &[String]) -> Result<CylinderScene> {
         Some("equilibrium"),
         "start state",
     )? == "perturbed";
+    if !deterministic && steps < MIN_STEPS {
+        let v = r.lookup("run.steps").unwrap();
+        return Err(r.bad(
+            "run.steps",
+            v,
+            &format!("at least {MIN_STEPS} for a stochastic cylinder run (the rate estimator correlates amplitudes a lag of 1 to run.steps/4 steps apart)"),
+        ));
+    }
     if !deterministic && replicas < 2 {
         let v = r.lookup("run.replicas").unwrap();
         return Err(r.bad(
