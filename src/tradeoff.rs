@@ -19,7 +19,7 @@ use crate::integrate::explicit::{Scheme, variance_ratio};
 use crate::io::h5;
 use crate::observe::{Data, Section};
 use crate::plan::{Plan, explicit_dt_max};
-use crate::scene::{self, IntegratorKind, Scene};
+use crate::scene::{self, IntegratorKind, ModelKind, Scene};
 use clap::Args;
 use indicatif::ProgressBar;
 use std::path::{Path, PathBuf};
@@ -295,6 +295,45 @@ fn observers(s: &Scene) -> Vec<(&'static str, u64, Option<u64>)> {
     v
 }
 
+/// What tradeoff runs on, for its refusals.
+const SUPPORTED: &str = "supported: membrane.model = \"elastic-surface\" or \"director\" (planar, linear) with [observe.spectrum] and [observe.correlation]";
+
+/// The scene, if tradeoff can measure it; otherwise exit 2 saying what it needs.
+/// Tradeoff compares the linear integrators exact, euler-maruyama and heun against
+/// the closed-form spectrum and rates of a planar linear model.
+fn supported(path: &Path, sets: &[String]) -> Result<Scene> {
+    let file = path.display();
+    let why = "it compares the linear integrators exact, euler-maruyama and heun on a planar linear model";
+    let scene = scene::load(path, sets)?;
+    let refuse = |what: &str| {
+        Err(Error::input(format!(
+            "tradeoff: {file}: {what}; {SUPPORTED}"
+        )))
+    };
+    match scene.membrane.model {
+        ModelKind::ElasticSurface | ModelKind::Director | ModelKind::Tethered => {}
+        ModelKind::TwoSheet => {
+            return refuse(&format!(
+                "membrane.model = \"two-sheet\" is not supported by tradeoff ({why}; the two-sheet spectra and rates are those of its thickness and centre modes, /thickness and /centre, not the single height spectrum it measures)"
+            ));
+        }
+    }
+    let mut missing = vec![];
+    if scene.observe.spectrum.is_none() {
+        missing.push("[observe.spectrum] (for s_err_max, s_err_rms, noise_floor and the bias)");
+    }
+    if scene.observe.correlation.is_none() {
+        missing.push("[observe.correlation] (for rate_err)");
+    }
+    if !missing.is_empty() {
+        return refuse(&format!(
+            "tradeoff needs {} in the scene",
+            missing.join(" and ")
+        ));
+    }
+    Ok(scene)
+}
+
 impl Base {
     /// Load the scene with the user's overrides and plan it once with the exact
     /// integrator (which any dt allows) for its modes, rates and limits.
@@ -308,7 +347,7 @@ impl Base {
                 )));
             }
         }
-        let scene = scene::load(path, sets)?;
+        let scene = supported(path, sets)?;
         let mut probe_sets = sets.to_vec();
         probe_sets.push("dynamics.integrator=exact".into());
         let probe = Plan::new(scene::load(path, &probe_sets)?)?;

@@ -481,3 +481,69 @@ fn bad_flags_exit_2_with_one_line() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Scenes tradeoff cannot measure are refused before running (exit 2, one line
+/// saying what it needs), not swept into rows of NaN errors (fuzz D9).
+#[test]
+fn scenes_without_what_tradeoff_measures_are_refused() {
+    let (dir, _) = setup("unsupported");
+    let out = dir.join("never");
+    let o = out.to_str().unwrap();
+    let no_spectrum = dir.join("no-spectrum.toml");
+    std::fs::write(
+        &no_spectrum,
+        SCENE.replace("[observe.spectrum]\nevery = 20\n", ""),
+    )
+    .unwrap();
+    let no_corr = dir.join("no-correlation.toml");
+    std::fs::write(
+        &no_corr,
+        SCENE.replace("[observe.correlation]\nevery = 20\nmax_lag = 10\n", ""),
+    )
+    .unwrap();
+    let response_only = dir.join("response-only.toml");
+    std::fs::write(
+        &response_only,
+        SCENE
+            .replace("[observe.spectrum]\nevery = 20\n", "")
+            .replace(
+                "[observe.correlation]\nevery = 20\nmax_lag = 10\n",
+                "[observe.response]\namplitude = 0.1\nevery = 5\nmax_lag = 40\nq_max = 1.0\n",
+            ),
+    )
+    .unwrap();
+    let two_sheet = format!("{}/configs/rbc-flicker.toml", env!("CARGO_MANIFEST_DIR"));
+    let cases: &[(&str, &[&str])] = &[
+        (
+            no_spectrum.to_str().unwrap(),
+            &[
+                "no-spectrum.toml",
+                "tradeoff needs [observe.spectrum]",
+                "supported: membrane.model",
+            ],
+        ),
+        (
+            no_corr.to_str().unwrap(),
+            &["tradeoff needs [observe.correlation] (for rate_err)"],
+        ),
+        (
+            response_only.to_str().unwrap(),
+            &["[observe.spectrum]", "and [observe.correlation]"],
+        ),
+        (
+            &two_sheet,
+            &[
+                "rbc-flicker.toml",
+                "membrane.model = \"two-sheet\" is not supported by tradeoff",
+            ],
+        ),
+    ];
+    for (scene, needles) in cases {
+        let args = [
+            "tradeoff", scene, "--set", "box.n=8", "--dt", "0.01", "--out", o,
+        ];
+        assert_refused(&flicker(&args), needles, scene);
+        assert!(!out.exists(), "{scene} created the output folder");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
