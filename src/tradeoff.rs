@@ -304,6 +304,16 @@ const SUPPORTED: &str = "supported: membrane.model = \"elastic-surface\" or \"di
 fn supported(path: &Path, sets: &[String]) -> Result<Scene> {
     let file = path.display();
     let why = "it compares the linear integrators exact, euler-maruyama and heun on a planar linear model";
+    if crate::scene::cylinder::is_cylinder(path, sets)? {
+        return Err(Error::input(format!(
+            "tradeoff: {file}: membrane.model = \"cylinder\" is not supported by tradeoff ({why}; the cylinder runs its own exact update per mode); {SUPPORTED}"
+        )));
+    }
+    if crate::scene::area::is_area(path, sets)? {
+        return Err(Error::input(format!(
+            "tradeoff: {file}: membrane.area_constraint is not supported by tradeoff ({why}; the area constraint is nonlinear, with its own update); {SUPPORTED}"
+        )));
+    }
     let scene = scene::load(path, sets)?;
     let refuse = |what: &str| {
         Err(Error::input(format!(
@@ -311,7 +321,12 @@ fn supported(path: &Path, sets: &[String]) -> Result<Scene> {
         )))
     };
     match scene.membrane.model {
-        ModelKind::ElasticSurface | ModelKind::Director | ModelKind::Tethered => {}
+        ModelKind::ElasticSurface | ModelKind::Director => {}
+        ModelKind::Tethered => {
+            return refuse(&format!(
+                "membrane.model = \"tethered\" is not supported by tradeoff ({why}; the tethered model is nonlinear and runs etd1, etd2, mala or hmc, which have no closed-form bias to compare with)"
+            ));
+        }
         ModelKind::TwoSheet => {
             return refuse(&format!(
                 "membrane.model = \"two-sheet\" is not supported by tradeoff ({why}; the two-sheet spectra and rates are those of its thickness and centre modes, /thickness and /centre, not the single height spectrum it measures)"

@@ -547,3 +547,44 @@ fn scenes_without_what_tradeoff_measures_are_refused() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Models tradeoff does not compare are refused with what it supports, not with a
+/// message about an override the user never gave or a key "of another model"
+/// (fuzz U4).
+#[test]
+fn unsupported_models_say_what_tradeoff_supports() {
+    let (dir, _) = setup("models");
+    let out = dir.join("never");
+    let o = out.to_str().unwrap();
+    let config = |n: &str| format!("{}/configs/{n}", env!("CARGO_MANIFEST_DIR"));
+    for (scene, needles) in [
+        (
+            "tethered-harmonic.toml",
+            &[
+                "membrane.model = \"tethered\" is not supported by tradeoff",
+                "etd1",
+            ][..],
+        ),
+        (
+            "cylinder.toml",
+            &["membrane.model = \"cylinder\" is not supported by tradeoff"][..],
+        ),
+        (
+            "area-bump.toml",
+            &["membrane.area_constraint is not supported by tradeoff"][..],
+        ),
+    ] {
+        let path = config(scene);
+        let out_of = flicker(&["tradeoff", &path, "--dt", "0.1", "--out", o]);
+        let mut all = vec![
+            scene,
+            "supported: membrane.model = \"elastic-surface\" or \"director\"",
+        ];
+        all.extend_from_slice(needles);
+        assert_refused(&out_of, &all, scene);
+        let err = String::from_utf8_lossy(&out_of.stderr);
+        assert!(!err.contains("--set"), "{scene}: {err}");
+        assert!(!out.exists(), "{scene} created the output folder");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
