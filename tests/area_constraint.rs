@@ -407,3 +407,34 @@ fn command_line_bump_output_and_refusals() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The free bump run far past the time where L(t) reaches the box (fuzz U6: t ~ 1.6e7
+/// on a 32-wide box): every mode decays out of the floating-point range. The run stops
+/// with exit 1 saying underflow (not "left the linear regime") and writes nothing.
+#[test]
+fn free_bump_underflow_is_named() {
+    let dir = std::env::temp_dir().join(format!("flicker-area-uf-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("uf.h5");
+    let scene = format!("{}/configs/area-bump.toml", env!("CARGO_MANIFEST_DIR"));
+    let o = std::process::Command::new(BIN)
+        .args(["run", &scene, "--out", out.to_str().unwrap()])
+        .args([
+            "--set",
+            "membrane.area_constraint=false",
+            "--set",
+            "box.n=64",
+        ])
+        .args(["--set", "box.length=32", "--set", "run.steps=2000"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(
+        err.contains("underflowed") && !err.contains("linear regime"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

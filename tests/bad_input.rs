@@ -1517,6 +1517,11 @@ const AREA_CASES: &[(&str, &str, &str)] = &[
         "a finite number > 0",
     ),
     (
+        "bump_height_tiny.toml",
+        "bump_height_tiny.toml:20: run.bump_height = 1e-200: must be >= ",
+        "a factor 1e108 above the smallest normal float 2.2e-308",
+    ),
+    (
         "bump_every_zero.toml",
         "observe.bump.every = 0",
         "an integer in [1, 10]",

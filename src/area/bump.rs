@@ -21,6 +21,36 @@ pub fn initial(q: &[f64], width: f64, height: f64) -> Field {
         .collect()
 }
 
+/// Smallest value the bump's start moments (and excess area) may have: 1e-200
+/// leaves a factor 1e108 above the smallest normal float (2.2e-308) for their decay
+/// during the run; below it |h_q|^2 loses digits, then underflows to 0.
+pub const MOMENT_FLOOR: f64 = 1e-200;
+
+/// The smallest `run.bump_height` on this sheet: the one at which the least of
+/// M1, M2, the kinetics-weighted M2 and M3 and the excess area of the start (each
+/// height^2 times its value at a reference height) equals MOMENT_FLOOR. 0 when the
+/// reference values say nothing (not finite and positive).
+pub fn smallest_height(sh: &Sheet, width: f64) -> f64 {
+    let q: Vec<f64> = sh.q2.iter().map(|x| x.sqrt()).collect();
+    // Reference height: the transform at q = 0 is 1, so no square overflows.
+    let h_ref = 1.0 / (2.0 * PI * width * width);
+    let h = initial(&q, width, h_ref);
+    let least = [
+        moment(sh, &h, 1),
+        moment(sh, &h, 2),
+        super::step::weighted_moment(sh, &h, 2),
+        super::step::weighted_moment(sh, &h, 3),
+        super::step::excess_area(sh, &h),
+    ]
+    .into_iter()
+    .fold(f64::INFINITY, f64::min);
+    if least.is_finite() && least > 0.0 {
+        h_ref * (MOMENT_FLOOR / least).sqrt()
+    } else {
+        0.0
+    }
+}
+
 /// Plain moment sum_q q^{2n} |h_q|^2 (packed weights).
 pub fn moment(sh: &Sheet, h: &Field, n: i32) -> f64 {
     h.iter()

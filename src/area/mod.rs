@@ -107,6 +107,8 @@ pub fn run_bump(s: &AreaScene) -> Section {
         s.tension
     };
     let (mut t, mut dev, mut evals) = (0.0, 0.0f64, 0u64);
+    // First recorded time at which M1 or M2 fell below the smallest normal float.
+    let mut underflow: Option<f64> = None;
     let mut rec: [Vec<f64>; 5] = Default::default();
     for (k, &dt) in schedule(s).iter().enumerate() {
         if s.constraint {
@@ -120,6 +122,10 @@ pub fn run_bump(s: &AreaScene) -> Section {
         dev = dev.max((a / alpha0 - 1.0).abs());
         if (k as u64 + 1).is_multiple_of(s.bump_every) {
             rec[0].push(t);
+            let least = bump::moment(&sh, &h, 1).min(bump::moment(&sh, &h, 2));
+            if underflow.is_none() && least < f64::MIN_POSITIVE {
+                underflow = Some(t);
+            }
             rec[1].push(bump::length(&sh, &h));
             rec[2].push(sigma);
             rec[3].push(sigma_moments(&sh, &h));
@@ -207,6 +213,10 @@ pub fn run_bump(s: &AreaScene) -> Section {
     sec.attrs.push(("area_max_rel_dev".into(), dev));
     sec.attrs.push(("L0".into(), l0));
     sec.attrs.push(("L_max_rel_diff".into(), worst_l));
+    if let Some(t) = underflow {
+        // Read by `run`, which then writes no result.
+        sec.attrs.push(("underflow_t".into(), t));
+    }
     sec.report = rep;
     sec
 }
@@ -522,6 +532,14 @@ pub fn run(
     crate::io::prepare_output(&out, force)?;
     let start = std::time::Instant::now();
     let secs = run_scene(&s);
+    if let Some(b) = secs.iter().find(|x| x.group == "bump")
+        && let Some(&(_, t)) = b.attrs.iter().find(|a| a.0 == "underflow_t")
+    {
+        return Err(Error::runtime(format!(
+            "{}: the bump's moments of |h_q|^2 underflowed (below the smallest normal float 2.2e-308) by t = {t:.4e}: its modes decayed out of the floating-point range (once L(t) nears box.length every mode decays exponentially), so L(t) is lost; no result written (take fewer run.steps or a larger box.length)",
+            s.file
+        )));
+    }
     if let Some(b) = secs.iter().find(|x| x.group == "bump")
         && let Some(l) = b.f64("L")
         && l.iter().any(|x| !x.is_finite())

@@ -228,6 +228,24 @@ fn read(r: &Reader, name: &str, overrides: &[String]) -> Result<AreaScene> {
                 "bump width w of h = height exp(-r^2/(2 w^2))",
             )?;
             let height = r.f64("run.bump_height", None, Range::Positive, "bump height")?;
+            let sheet = crate::area::step::Sheet::radial(
+                &crate::grid::ModeSet::new(n as usize, length),
+                &kinetics,
+                kappa,
+                kt,
+            );
+            let least = crate::area::bump::smallest_height(&sheet, width);
+            if height < least {
+                let v = r.lookup("run.bump_height").unwrap();
+                return Err(r.bad(
+                    "run.bump_height",
+                    v,
+                    &format!(
+                        ">= {least:.3e} for this grid and width (the start's moments of |h_q|^2 and its excess area, ~ height^2, must be >= {:e}, a factor 1e108 above the smallest normal float 2.2e-308, or they underflow during the run; the linear problem does not depend on the height)",
+                        crate::area::bump::MOMENT_FLOOR
+                    ),
+                ));
+            }
             let a = length / n as f64;
             if width < a || width > length / 8.0 {
                 let v = r.lookup("run.bump_width").unwrap();
