@@ -1458,6 +1458,21 @@ const CYLINDER_CASES: &[(&str, &str, &str)] = &[
     ("box_table.toml", "box is not used", "box_table.toml:8:"),
     ("one_replica.toml", "run.replicas = 1", "at least 2"),
     (
+        "steps_too_few.toml",
+        "steps_too_few.toml:20: run.steps = 1: must be at least 4 for a stochastic cylinder run",
+        "rate estimator",
+    ),
+    (
+        "no_modes.toml",
+        "no_modes.toml:12: cylinder.max_n = 0, cylinder.max_m = 0: no modes to run",
+        "raise cylinder.max_m to at least 1 or cylinder.max_n to at least 2",
+    ),
+    (
+        "no_modes_translation.toml",
+        "cylinder.max_n = 1, cylinder.max_m = 0: no modes to run",
+        "(1, 0) is a rigid translation",
+    ),
+    (
         "unknown_key.toml",
         "cylinder.lenght",
         "known in [cylinder]: length",
@@ -1569,6 +1584,11 @@ const AREA_CASES: &[(&str, &str, &str)] = &[
         "bump_height_negative.toml",
         "run.bump_height = -0.1",
         "a finite number > 0",
+    ),
+    (
+        "bump_height_tiny.toml",
+        "bump_height_tiny.toml:20: run.bump_height = 1e-200: must be >= ",
+        "a factor 1e108 above the smallest normal float 2.2e-308",
     ),
     (
         "bump_every_zero.toml",

@@ -8,6 +8,9 @@ use std::path::Path;
 /// Largest mode indices: the run keeps one state per (n, m) and per replica.
 pub const MAX_N: u64 = 64;
 pub const MAX_M: u64 = 256;
+/// Fewest steps of a stochastic run: the rate estimator's lag is at least 1 step
+/// and at most steps/4, so that most of the run gives lagged products.
+pub const MIN_STEPS: u64 = 4;
 
 /// A validated cylinder scene (lengths in the units of `cylinder.radius`).
 #[derive(Clone, Debug)]
@@ -112,6 +115,12 @@ fn read(r: &Reader, name: &str, overrides: &[String]) -> Result<CylinderScene> {
     let length = r.f64("cylinder.length", None, Range::Positive, "cylinder length")?;
     let max_n = r.u64("cylinder.max_n", Some(3), 0, MAX_N, "")?;
     let max_m = r.u64("cylinder.max_m", Some(4), 0, MAX_M, "")?;
+    if max_m == 0 && max_n <= 1 && area_conservation {
+        return Err(Error::input(format!(
+            "{}: cylinder.max_n = {max_n}, cylinder.max_m = 0: no modes to run (with m = 0 only n = 0..{max_n}: (0, 0) is frozen by membrane.area_conservation = true and (1, 0) is a rigid translation); raise cylinder.max_m to at least 1 or cylinder.max_n to at least 2",
+            r.at("cylinder.max_m")
+        )));
+    }
     r.choice("dynamics.kinetics", &["rouse"], Some("rouse"), "kinetics")?;
     let friction = r.f64(
         "dynamics.friction",
@@ -130,6 +139,14 @@ fn read(r: &Reader, name: &str, overrides: &[String]) -> Result<CylinderScene> {
         Some("equilibrium"),
         "start state",
     )? == "perturbed";
+    if !deterministic && steps < MIN_STEPS {
+        let v = r.lookup("run.steps").unwrap();
+        return Err(r.bad(
+            "run.steps",
+            v,
+            &format!("at least {MIN_STEPS} for a stochastic cylinder run (the rate estimator correlates amplitudes a lag of 1 to run.steps/4 steps apart)"),
+        ));
+    }
     if !deterministic && replicas < 2 {
         let v = r.lookup("run.replicas").unwrap();
         return Err(r.bad(
