@@ -909,15 +909,40 @@ fn bad_threads() {
     let out = flicker(&["run", &base, "--threads", "0", "--out", x.to_str().unwrap()]);
     assert_fails(&out, 2, &["--threads 0"], "run --threads 0");
     assert!(!x.exists());
-    // clap's own errors (usage text, several lines) exit 2 too.
-    assert_eq!(
-        flicker(&["check", &base, "--threads", "many"])
-            .status
-            .code(),
-        Some(2)
+    // The parser's own errors are one line too, with what they list.
+    assert_fails(
+        &flicker(&["check", &base, "--threads", "many"]),
+        2,
+        &["invalid value 'many' for '--threads"],
+        "--threads many",
     );
-    assert_eq!(flicker(&["check", &base, "--bogus"]).status.code(), Some(2));
-    assert_eq!(flicker(&["check"]).status.code(), Some(2));
+    assert_fails(
+        &flicker(&["check", &base, "--bogus"]),
+        2,
+        &["unexpected argument '--bogus'"],
+        "--bogus",
+    );
+    assert_fails(
+        &flicker(&["check"]),
+        2,
+        &["not provided: <SCENE>"],
+        "no scene",
+    );
+    assert_fails(
+        &flicker(&["merge", "a.h5"]),
+        2,
+        &["not provided: --out <OUT>"],
+        "merge without --out",
+    );
+    assert_fails(
+        &flicker(&["fit", "x.txt", "--model", "foo"]),
+        2,
+        &[
+            "invalid value 'foo'",
+            "[possible values: elastic-surface, director]",
+        ],
+        "fit --model foo",
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
