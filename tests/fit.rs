@@ -328,6 +328,11 @@ const BAD_TABLES: &[(&str, usize, &str)] = &[
     ("empty_csv_field.txt", 3, "empty field 2"),
     ("binary.txt", 2, "not UTF-8 text"),
     ("director_bad_d.txt", 3, "D = -1"),
+    (
+        "s_out_of_range.txt",
+        3,
+        "S = 2e202: must be within [1e-150, 1e150]",
+    ),
 ];
 
 #[test]

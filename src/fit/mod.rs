@@ -341,6 +341,31 @@ pub fn run(a: &FitArgs) -> Result<()> {
             g(dhi)
         )));
     }
+    // As in scenes: magnitudes within [1e-150, 1e150], so that products of two
+    // (the residuals' weights, kT/(kappa q^4)) stay in floating-point range.
+    let in_range = |x: f64| (1e-150..=1e150).contains(&x.abs());
+    if !in_range(inp.kt) {
+        return Err(Error::input(format!(
+            "{file}: kT = {:e}: must be within [1e-150, 1e150] (rescale the energy unit)",
+            inp.kt
+        )));
+    }
+    for r in &rows {
+        let d = r.d.map_or([1.0, 1.0], |(d, e)| [d, e]);
+        let cols = [
+            ("q", r.q),
+            ("S", r.s),
+            ("S_err", r.s_err),
+            ("D", d[0]),
+            ("D_err", d[1]),
+        ];
+        if let Some((name, x)) = cols.iter().find(|(_, x)| !in_range(*x)) {
+            return Err(Error::input(format!(
+                "{file}:{}: {name} = {x:e}: must be within [1e-150, 1e150] (rescale the table's units)",
+                r.line
+            )));
+        }
+    }
     let height = Series {
         q: rows.iter().map(|r| r.q).collect(),
         y: rows.iter().map(|r| r.s).collect(),
