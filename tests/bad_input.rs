@@ -1612,7 +1612,7 @@ const AREA_CASES: &[(&str, &str, &str)] = &[
     ),
     (
         "bump_height_tiny.toml",
-        "bump_height_tiny.toml:20: run.bump_height = 1e-200: must be >= ",
+        "bump_height_tiny.toml:20: run.bump_height = 1e-120: must be >= ",
         "a factor 1e108 above the smallest normal float 2.2e-308",
     ),
     (
