@@ -1165,7 +1165,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
         None => (-kq2, "-kappa*(2 pi/L)^2"),
         Some(d) => (
             -d.tilt_modulus * kq2 / (d.tilt_modulus + kq2),
-            "-k2*kappa*q_min^2/(k2 + kappa*q_min^2), q_min = 2 pi/L",
+            "-k2*kappa*q_min^2/(k2 + kappa*q_min^2) (q_min = 2 pi/L)",
         ),
     };
     if tension <= sigma_floor {

@@ -401,7 +401,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "director_tension_too_negative.toml",
         "membrane.tension = -0.6",
-        "-k2*kappa*q_min^2/(k2 + kappa*q_min^2), q_min = 2 pi/L = -5.491",
+        "-k2*kappa*q_min^2/(k2 + kappa*q_min^2) (q_min = 2 pi/L) = -5.491",
     ),
     (
         "director_key_on_helfrich.toml",

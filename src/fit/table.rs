@@ -28,6 +28,16 @@ fn show(field: &str) -> String {
     }
 }
 
+/// A number's field as it appears in a message: as written, cut if long.
+fn shown_number(field: &str) -> String {
+    let cut: String = field.chars().take(32).collect();
+    if cut.len() < field.len() {
+        format!("{cut}...")
+    } else {
+        cut
+    }
+}
+
 /// The fields of one line's data part (comment removed, trimmed, not empty).
 fn fields(data: &str) -> std::result::Result<Vec<&str>, String> {
     if data.contains(',') {
@@ -72,6 +82,12 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Vec<Row>> {
                     .into(),
             )
         })?;
+        // A byte-order mark some editors write (scene files accept it too).
+        let text = if line == 1 {
+            text.strip_prefix('\u{feff}').unwrap_or(text)
+        } else {
+            text
+        };
         let data = text.split('#').next().unwrap_or("").trim();
         if data.is_empty() {
             continue;
@@ -123,7 +139,10 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Vec<Row>> {
                 )
             })?;
             if !val.is_finite() {
-                return Err(err(line, format!("{name} = {x} is not finite")));
+                return Err(err(
+                    line,
+                    format!("{name} = {} is not finite", shown_number(x)),
+                ));
             }
             let positive = match k {
                 0 => "q must be > 0",
@@ -131,7 +150,10 @@ pub fn parse(bytes: &[u8], file: &str) -> Result<Vec<Row>> {
                 _ => "an error must be > 0",
             };
             if val <= 0.0 {
-                return Err(err(line, format!("{name} = {x}: {positive}")));
+                return Err(err(
+                    line,
+                    format!("{name} = {}: {positive}", shown_number(x)),
+                ));
             }
             v[k] = val;
         }
@@ -199,5 +221,17 @@ mod tests {
         );
         assert!(msg("1,,2\n").starts_with("t.txt:1: empty field 2"));
         assert!(msg("1 2 3\n\u{0}\n").starts_with("t.txt:2: binary content"));
+        // A long number is cut in the message, not echoed whole.
+        let long = format!("1 {}9 1\n", "9".repeat(400));
+        assert_eq!(
+            msg(&long),
+            format!("t.txt:1: S = {}... is not finite", "9".repeat(32))
+        );
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped() {
+        let r = parse("\u{feff}0.1 2 3\n".as_bytes(), "t.txt").unwrap();
+        assert_eq!((r[0].q, r[0].s), (0.1, 2.0));
     }
 }
