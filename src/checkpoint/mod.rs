@@ -102,8 +102,6 @@ pub struct Loaded {
     pub file: String,
 }
 
-/// Read a checkpoint; refuse anything that is not a whole checkpoint of this
-/// format and version (exit 2; an unreadable file is exit 1).
 /// Whether the file at `path` starts like a flicker checkpoint (complete or not).
 pub fn looks_like_checkpoint(path: &Path) -> bool {
     use std::io::Read;
@@ -114,6 +112,8 @@ pub fn looks_like_checkpoint(path: &Path) -> bool {
         && head == MAGIC
 }
 
+/// Read a checkpoint; refuse anything that is not a whole checkpoint of this
+/// format and version (exit 2; an unreadable file is exit 1).
 pub fn read(path: &Path) -> Result<Loaded> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path)
