@@ -214,15 +214,19 @@ pub const BLOCK_BUDGET: usize = 16 << 20;
 
 /// Fit ln c(l) = a - rate * l * dt_lag over l = 0..=window by least squares,
 /// stopping at the first non-positive value. NaN if fewer than two points remain.
+/// The logarithms are of c(l)/c(0), through ln_1p: a mode that barely decays over
+/// the window (rate * lag ~ 1e-14) keeps its rate instead of drowning in the
+/// rounding of ln c(0).
 pub fn fit_rate(c: &[f64], dt_lag: f64, window: usize) -> f64 {
     let mut xs = Vec::new();
     let mut ys = Vec::new();
+    let c0 = c.first().copied().unwrap_or(f64::NAN);
     for (l, &v) in c.iter().enumerate().take(window + 1) {
         if !(v > 0.0) {
             break;
         }
         xs.push(l as f64 * dt_lag);
-        ys.push(v.ln());
+        ys.push((v / c0 - 1.0).ln_1p());
     }
     let n = xs.len() as f64;
     if xs.len() < 2 {
@@ -233,4 +237,24 @@ pub fn fit_rate(c: &[f64], dt_lag: f64, window: usize) -> f64 {
     let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
     let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
     -sxy / sxx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fit_rate;
+
+    /// A correlation that barely decays over its window (rate * lag = 1.6e-16, a
+    /// variance of 1e20: the slowest mode of a sheet with kappa = 1e-12): the
+    /// fitted rate stays within a few per cent (the old plain logarithm: 56 %).
+    #[test]
+    fn fit_rate_resolves_a_barely_decaying_mode() {
+        let (s, rate, lag) = (1e20, 3.2e-14, 5e-3);
+        let c: Vec<f64> = (0..21)
+            .map(|l| s * (-rate * l as f64 * lag).exp())
+            .collect();
+        let fitted = fit_rate(&c, lag, 20);
+        assert!((fitted / rate - 1.0).abs() < 5e-2, "{fitted:e}");
+        let plain = [2.0f64, 2.0 * (-0.5f64).exp(), 2.0 * (-1.0f64).exp()];
+        assert!((fit_rate(&plain, 1.0, 2) - 0.5).abs() < 1e-14);
+    }
 }
