@@ -7,6 +7,9 @@ use crate::error::{Error, Result};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
+/// What a second SIGINT or SIGTERM prints before it exits at once.
+const SECOND_SIGNAL: &str = "\nflicker: second signal: quit at once without a new checkpoint (the last one written, if any, is kept; no result file)\n";
+
 /// The signal that asked the run to stop (0: none yet).
 #[derive(Clone)]
 pub struct Stop {
@@ -23,8 +26,18 @@ impl Stop {
             let fail =
                 |e: std::io::Error| Error::runtime(format!("cannot handle signal {sig}: {e}"));
             // Order matters: the shutdown runs first and fires only on a repeat.
-            signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, again.clone())
-                .map_err(fail)?;
+            let repeat = again.clone();
+            let action = move || {
+                if repeat.load(Ordering::SeqCst) {
+                    let msg = SECOND_SIGNAL.as_bytes();
+                    // Only async-signal-safe calls here: write(2) and _exit.
+                    // SAFETY: a valid buffer of msg.len() bytes, written to stderr.
+                    let _ = unsafe { libc::write(2, msg.as_ptr().cast(), msg.len()) };
+                    signal_hook::low_level::exit(128 + sig);
+                }
+            };
+            // SAFETY: the action only loads an atomic, writes and exits.
+            unsafe { signal_hook::low_level::register(sig, action) }.map_err(fail)?;
             signal_hook::flag::register(sig, again.clone()).map_err(fail)?;
             signal_hook::flag::register_usize(sig, which.clone(), sig as usize).map_err(fail)?;
         }
