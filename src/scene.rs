@@ -2039,6 +2039,11 @@ pub struct DispersionScene {
 pub const MAX_DISPERSION_POINTS: u64 = 100_000;
 
 /// Read and validate a `flicker dispersion` scene, applying overrides first.
+/// Largest mu = rho gamma*/(eta^2 q) `flicker dispersion` solves: beyond it the
+/// dispersion polynomial's coefficients span over 70 decades and spurious roots
+/// pass the residual test (measured: clean to mu = 6e34, spurious roots by 6e42).
+pub const MAX_DISPERSION_MU: f64 = 1e36;
+
 pub fn load_dispersion(path: &Path, overrides: &[String]) -> Result<DispersionScene> {
     let (text, file, name) = read_text(path)?;
     parse_dispersion(&text, &file, &name, overrides)
@@ -2159,6 +2164,21 @@ fn read_dispersion_scene(r: &Reader, name: &str, overrides: &[String]) -> Result
             v,
             &format!(
                 "> {doc} = {floor:.6e} with q_min = dispersion.q_min: below it the effective tension is negative and the flat membrane unstable"
+            ),
+        ));
+    }
+    // The nearly inviscid end: mu = rho gamma*/(eta^2 q) of the elastic surface
+    // (always solved; the directors' gamma* is smaller), largest at a range end.
+    let mu_at = |q: f64| density * (tension + kappa * q * q) / (viscosity * viscosity * q);
+    let mu_max = mu_at(q_min).max(mu_at(q_max));
+    if mu_max > MAX_DISPERSION_MU {
+        let v = r.lookup("dynamics.viscosity").unwrap();
+        let least = viscosity * (mu_max / MAX_DISPERSION_MU).sqrt();
+        return Err(r.bad(
+            "dynamics.viscosity",
+            v,
+            &format!(
+                ">= {least:.3e} for this fluid.density and q range: mu = rho (tension + kappa q^2)/(eta^2 q) reaches {mu_max:.3e} > {MAX_DISPERSION_MU:e}, where the membrane mode's damping (Gamma/f0 ~ mu^(-1/4)) and the roots lose their digits"
             ),
         ));
     }

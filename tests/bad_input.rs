@@ -1297,6 +1297,11 @@ const DISPERSION_CASES: &[(&str, &str, &str)] = &[
         "a finite number > 0",
     ),
     (
+        "viscosity_inviscid.toml",
+        "dynamics.viscosity = 1e-40",
+        ">= 2.430e-21",
+    ),
+    (
         "viscosity_missing.toml",
         "missing key dynamics.viscosity",
         "viscosity",

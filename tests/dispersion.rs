@@ -126,6 +126,54 @@ fn inviscid_limit() {
     }
 }
 
+/// Near the smallest viscosity a scene may have (mu up to 1e36 at a range end):
+/// the elastic surface's damping is the boundary layer's,
+/// Gamma/f0 = (mu/2)^(-1/4)/(2 sqrt 2) to O(mu^(-1/4)) (from
+/// omega^2 = gamma* q^3 (1 - q/m)/(2 rho) with m = q sqrt(-i w)), at every q; and
+/// the frictional director keeps a membrane root at every q, its director-friction
+/// mode overdamped-like with f0 ~ sqrt(eta). (At eta = 1e-40 the damping came out
+/// negative; at 1e-16 five wave numbers had no root: their f0 < 0 mirror was the
+/// one the polish reached, or Re s was below a fixed tolerance.)
+#[test]
+fn damping_resolved_near_the_inviscid_limit() {
+    let (q_min, q_max) = (1e-5, 10.0);
+    for eta in [1e-16, 2.5e-21] {
+        let p = Params {
+            viscosity: eta,
+            ..bilayer()
+        };
+        for q in log_grid(q_min, q_max, 61) {
+            let g = gamma_static(&p, Model::ElasticSurface, q);
+            let mu = p.density * g / (eta * eta * q);
+            assert!(mu <= flicker::scene::MAX_DISPERSION_MU);
+            let w = membrane(&p, Model::ElasticSurface, q);
+            let expect = (mu / 2.0).powf(-0.25) / (2.0 * 2f64.sqrt());
+            let err = (-w.im / w.re / expect - 1.0).abs();
+            assert!(
+                err < 3.0 * mu.powf(-0.25),
+                "eta {eta:e} q = {q:e}: Gamma/f0 {:e} vs {expect:e}",
+                -w.im / w.re
+            );
+            let r = membrane(&p, Model::FrictionalDirector, q);
+            assert!(r.re >= 0.0 && -r.im > 0.0, "eta {eta:e} q = {q:e}: {r}");
+        }
+    }
+    // f0 of the overdamped-like director mode at q = 0.02 scales as sqrt(eta).
+    let f = |eta: f64| {
+        membrane(
+            &Params {
+                viscosity: eta,
+                ..bilayer()
+            },
+            Model::FrictionalDirector,
+            0.02,
+        )
+    };
+    let (a, b) = (f(1e-16), f(1e-20));
+    assert!((a.im / b.im - 1.0).abs() < 1e-6, "{a} {b}");
+    assert!((a.re / b.re / 100.0 - 1.0).abs() < 1e-3, "{a} {b}");
+}
+
 /// Largest relative step |omega_{i+1} - omega_i|/|omega_i| of the membrane
 /// mode along a log grid.
 fn max_jump(p: &Params, m: Model, a: f64, b: f64, n: usize) -> f64 {

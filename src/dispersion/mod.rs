@@ -206,9 +206,15 @@ impl Params {
     pub fn roots(&self, m: Model, q: f64) -> Vec<Root> {
         let (p, n, d, c) = self.dispersion_poly(m, q);
         let wv = self.viscous_rate(q);
-        let Some(ws) = p.roots() else {
+        let Some(mut ws) = p.roots() else {
             return vec![];
         };
+        // At large c (tiny viscosity) the polynomial's coefficients span so many
+        // decades that its roots lose their digits; the inviscid relation
+        // w^2 D = (c/2) N (m >> q) is low-degree and well scaled there, and its
+        // roots are starting points that the polish below carries onto the full one.
+        let inviscid = d.shift(2).add(&n.scale(C::new(-0.5 * c, 0.0)));
+        ws.extend(inviscid.roots().unwrap_or_default());
         let one = C::new(1.0, 0.0);
         let i = C::new(0.0, 1.0);
         let (dn, dd) = (poly::derivative(&n), poly::derivative(&d));
@@ -242,13 +248,42 @@ impl Params {
                     break;
                 }
             }
-            let (gv, scale, s, _) = g(w);
+            let (gv, scale, mut s, dg) = g(w);
             let off = gv.norm();
-            if off.is_nan() || off > 1e-9 * scale || s.re <= 1e-6 * s.norm() {
-                continue; // spurious (squaring) or on the cut: flow would not decay
+            if w.re < 0.0 {
+                // Roots come in pairs (w, -conj w) with s -> conj s: report the one
+                // with f0 >= 0, whichever the polish landed on.
+                (w, s) = (-w.conj(), s.conj());
+            }
+            if !m.is_dynamic() && w.norm() > 1e3 {
+                // Nearly inviscid: the polish leaves Im w at the rounding of |w|, but
+                // Gamma/f0 ~ |w|^(-1/2)/3 can be far smaller. The exact relation in
+                // the form w = w0 sqrt(1 - 1/s(w)), w0^2 = c gamma*/2, keeps the
+                // relative digits of Im w and contracts by about |w|^(-1/2)/4.
+                let w0 = (0.5 * c * (n.eval(C::default()) / d.eval(C::default())).re).sqrt();
+                for _ in 0..20 {
+                    let next = w0 * (one - s.inv()).sqrt();
+                    if next == w || !next.is_finite() {
+                        break;
+                    }
+                    w = next;
+                    s = (one - i * w).sqrt();
+                }
+            }
+            // Rounding in g (about eps times its terms) moves a simple root by about
+            // dw; capped where a near-double root makes the linear estimate blow up.
+            let dw = (64.0 * f64::EPSILON * scale / dg.norm()).min(REAL_TOL * w.norm());
+            // Re s to within its own uncertainty dw |ds/dw| = dw/(2|s|) of zero is
+            // on the cut: the flow would not decay.
+            if off.is_nan() || off > 1e-9 * scale || !(s.re > 8.0 * dw / (2.0 * s.norm())) {
+                continue; // spurious (squaring) or on the cut
             }
             let omega = w * wv;
-            let root = if omega.re.abs() <= REAL_TOL * omega.norm() {
+            // A small real part the precision resolves, on a root damped faster than
+            // the viscous rate, is an oscillation (a director's friction at tiny
+            // viscosity: f0 ~ sqrt(eta)), not a double root's rounding.
+            let resolved = -w.im >= 1.0 && w.re.abs() > 8.0 * dw;
+            let root = if omega.re.abs() <= REAL_TOL * omega.norm() && !resolved {
                 if -w.im >= 1.0 {
                     // Overdamped faster than the viscous rate: m would be imaginary
                     // (no decaying flow); within tolerance of the cut, not a mode.
@@ -258,10 +293,8 @@ impl Params {
                     omega: C::new(0.0, omega.im),
                     s,
                 }
-            } else if omega.re > 0.0 {
-                Root { omega, s }
             } else {
-                continue;
+                Root { omega, s }
             };
             // A candidate the polish moved onto a root already found.
             if out
