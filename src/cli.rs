@@ -207,9 +207,19 @@ fn refuse_slices_and_checkpoints(
     )))
 }
 
+/// Oversubscription allowed by `--threads`, per available core.
+const MAX_THREADS_PER_CORE: usize = 4;
+
 fn with_pool<T: Send>(threads: Option<usize>, f: impl FnOnce() -> Result<T> + Send) -> Result<T> {
     if threads == Some(0) {
         return Err(Error::input("--threads 0: must be at least 1"));
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+    let most = MAX_THREADS_PER_CORE * cores;
+    if let Some(t) = threads.filter(|&t| t > most) {
+        return Err(Error::input(format!(
+            "--threads {t}: must be in [1, {most}] ({MAX_THREADS_PER_CORE} x the {cores} cores here; each thread holds a replica in memory, and more threads than cores only slow the run)"
+        )));
     }
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(t) = threads {

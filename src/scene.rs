@@ -399,10 +399,14 @@ fn with_reader<T>(
     }
     let mut set_paths = BTreeSet::new();
     for o in overrides {
-        let (key, value) = apply_override(&mut root, o, file)?;
+        let (key, _) = apply_override(&mut root, o, file)?;
         lines.remove(&key);
-        set_paths.insert(key);
-        let _ = value;
+        if !set_paths.insert(key.clone()) {
+            // Last-wins would hide a typo in a script's second --set.
+            return Err(Error::input(format!(
+                "{file}: --set {key} given more than once: give each key once"
+            )));
+        }
     }
     let r = Reader {
         file,
@@ -578,6 +582,12 @@ fn apply_override(root: &mut Table, o: &str, file: &str) -> Result<(String, Valu
     if parts.iter().any(|p| p.is_empty()) {
         return Err(Error::input(format!(
             "--set {}: empty key",
+            one_line(o, 80)
+        )));
+    }
+    if key.contains(['"', '\'']) {
+        return Err(Error::input(format!(
+            "--set {}: a key is a plain dotted path such as membrane.kappa, without quotes",
             one_line(o, 80)
         )));
     }

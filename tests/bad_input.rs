@@ -893,6 +893,26 @@ fn bad_overrides() {
         let out = flicker(&["check", &base, "--set", set]);
         assert_fails(&out, 2, needles, &format!("--set {set:?}"));
     }
+    // TOML-quoted keys and a key set twice (last-wins would hide a typo).
+    assert_fails(
+        &flicker(&["check", &base, "--set", "\"membrane.kappa\"=5"]),
+        2,
+        &["without quotes"],
+        "--set with quotes",
+    );
+    assert_fails(
+        &flicker(&[
+            "check",
+            &base,
+            "--set",
+            "membrane.kappa=5",
+            "--set",
+            "membrane.kappa = 6",
+        ]),
+        2,
+        &["--set membrane.kappa given more than once"],
+        "--set twice",
+    );
 }
 
 #[test]
@@ -909,6 +929,14 @@ fn bad_threads() {
     let out = flicker(&["run", &base, "--threads", "0", "--out", x.to_str().unwrap()]);
     assert_fails(&out, 2, &["--threads 0"], "run --threads 0");
     assert!(!x.exists());
+    let cores = std::thread::available_parallelism().unwrap().get();
+    let many = (4 * cores + 1).to_string();
+    assert_fails(
+        &flicker(&["check", &base, "--threads", &many]),
+        2,
+        &[&format!("--threads {many}: must be in [1, {}]", 4 * cores)],
+        "--threads above 4 per core",
+    );
     // The parser's own errors are one line too, with what they list.
     assert_fails(
         &flicker(&["check", &base, "--threads", "many"]),
