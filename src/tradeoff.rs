@@ -450,7 +450,9 @@ impl Base {
         v
     }
 
-    /// The overrides of one row: same simulated time and, where dt allows, the same
+    /// The overrides of one row (the user's `--set`, then the row's own, which win:
+    /// the base scene already holds the user's values they were scaled from): same
+    /// simulated time and, where dt allows, the same
     /// observation times in physical time.
     fn row_spec(&self, kind: IntegratorKind, dt: f64) -> Result<RowSpec> {
         let s = &self.scene;
@@ -534,7 +536,7 @@ impl Base {
         Ok(RowSpec {
             kind,
             dt,
-            overrides: o,
+            overrides: last_of_each_key(o),
             steps,
             equilibration,
             every: if fastest == u64::MAX { 0 } else { fastest },
@@ -1546,4 +1548,37 @@ pub fn figure(base: &Base, sweep: &Sweep) -> String {
         ))
     );
     s
+}
+
+/// `--set` list with only the last entry of each key (scenes refuse a key set twice).
+fn last_of_each_key(sets: Vec<String>) -> Vec<String> {
+    let key = |o: &str| o.split_once('=').map_or(o, |(k, _)| k).trim().to_string();
+    let mut out: Vec<String> = Vec::with_capacity(sets.len());
+    for o in sets {
+        let k = key(&o);
+        out.retain(|e| key(e) != k);
+        out.push(o);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    /// The row's own settings replace the user's for the same key, in place of
+    /// a list the scene would refuse.
+    #[test]
+    fn later_sets_replace_earlier_ones_of_the_same_key() {
+        let sets = [
+            "run.steps=4000",
+            "box.n=32",
+            "run.steps = 8000",
+            "dynamics.dt=0.1",
+        ]
+        .map(String::from)
+        .to_vec();
+        assert_eq!(
+            super::last_of_each_key(sets),
+            ["box.n=32", "run.steps = 8000", "dynamics.dt=0.1"]
+        );
+    }
 }
