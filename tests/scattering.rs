@@ -217,3 +217,38 @@ fn one_long_replica_is_cut_into_many_scattering_blocks() {
         assert!(z.abs() < 4.0, "S off theory by {z:.2} errors at lag {l}");
     }
 }
+
+/// A k whose S barely decays (or has decayed) inside the user's fit window has no
+/// fit: the summary says why and which key to change, next to the NaN.
+#[test]
+fn an_unfittable_k_is_explained() {
+    let text = helfrich(
+        32,
+        32.0,
+        1.0,
+        0.0,
+        "kinetics = \"zimm\"\nviscosity = 1.0\ndt = 0.05",
+        "steps = 400\nreplicas = 2\nseed = 3",
+        "[observe.scattering]\nk = [0.1, 1.0, 20.0]\nevery = 10\nmax_lag = 20\nfit_t_min = 0.5\nfit_t_max = 1.0\n",
+    );
+    let p = plan(&text, &[]);
+    let hidden = indicatif::ProgressBar::hidden();
+    let out = flicker::ensemble::run(&p, 0..p.scene.run.replicas, &hidden).unwrap();
+    let alpha = data(section(&out.sections, "scattering"), "fit_alpha");
+    assert!(
+        alpha[0].is_nan() && alpha[1].is_finite() && alpha[2].is_nan(),
+        "{alpha:?}"
+    );
+    let text = flicker::report::summary(&p, &out, "x.h5");
+    assert!(
+        text.contains("k = 1.0000e-1: no fit (NaN): 0 lag(s)")
+            && text.contains("decays too little there: raise observe.scattering.fit_t_max"),
+        "{text}"
+    );
+    assert!(
+        text.contains("k = 2.0000e1: no fit")
+            && text.contains("lower observe.scattering.fit_t_min"),
+        "{text}"
+    );
+    assert!(!text.contains("k = 1.0000e0: no fit"), "{text}");
+}

@@ -264,6 +264,36 @@ impl ScatteringSpec {
         (alpha, (intercept / alpha).exp())
     }
 
+    /// Why k has no fit (NaN alpha): the window holds fewer than two lags where the
+    /// theory S is within [0.02, 0.98]; what S does across the window, and what to change.
+    fn unfitted_note(&self, ik: usize) -> String {
+        let s_ref = self.s_theory(ik);
+        let lags = self.fit_lags();
+        let (Some(&a), Some(&b)) = (lags.first(), lags.last()) else {
+            return format!(
+                "  k = {:.4e}: no fit: no lag in the fit window\n",
+                self.k[ik]
+            );
+        };
+        let usable = lags
+            .iter()
+            .filter(|&&l| (0.02..=0.98).contains(&s_ref[l]))
+            .count();
+        let hint = if s_ref[b] > 0.98 {
+            "it decays too little there: raise observe.scattering.fit_t_max (and max_lag) or k"
+        } else {
+            "it has decayed there: lower observe.scattering.fit_t_min or k"
+        };
+        format!(
+            "  k = {:.4e}: no fit (NaN): {usable} lag(s) of the window where the theory S is within [0.02, 0.98] (S = {:.4} at t = {:.3e}, {:.4} at t = {:.3e}); {hint}\n",
+            self.k[ik],
+            s_ref[a],
+            a as f64 * self.dt_lag,
+            s_ref[b],
+            b as f64 * self.dt_lag
+        )
+    }
+
     /// Fit ln S = -p ln t + c over the same lags as [`Self::fit`]: the exponent p
     /// of an algebraic decay S ~ t^-p.
     fn fit_power(&self, s: &[f64], s_ref: &[f64]) -> f64 {
@@ -556,6 +586,9 @@ impl ObserverSpec for ScatteringSpec {
                 th.1[ik],
                 th.2[ik]
             );
+        }
+        for ik in (0..nk).filter(|&ik| alpha[ik].is_nan()) {
+            r += &self.unfitted_note(ik);
         }
         if let Some((_, a)) = self.asymptote {
             r += &format!(
