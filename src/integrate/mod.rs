@@ -250,6 +250,9 @@ fn scale_pairs(z: &mut [f64], b: &[f64]) {
     let mut zs = z.chunks_exact_mut(8);
     let mut bs = b.chunks_exact(4);
     for (z, b) in (&mut zs).zip(&mut bs) {
+        // An empty barrier: with AVX-512, LLVM would vectorise this loop across
+        // chunks with gathers and scatters (1.5x slower draws).
+        std::hint::black_box(());
         for (z, bb) in z.iter_mut().zip(spread4(b)) {
             *z *= bb;
         }

@@ -71,6 +71,11 @@ pub enum Level {
     Avx2Gather,
     /// x86-64 with AVX-512 F, VL, DQ and BW; 8-wide gathers in the transform.
     Avx512,
+    /// x86-64 with AVX-512: the lanes in 512-bit registers with native rotates
+    /// and the hand-written transform eight words at a time
+    /// ([`ziggurat::transform_packed_avx512`]). Measured 1.2 - 1.3x faster than
+    /// the gathers and ~10 % faster than `Avx2Gather` on a Zen 5 host.
+    Avx512Packed,
 }
 
 impl Level {
@@ -81,7 +86,7 @@ impl Level {
             #[cfg(target_arch = "x86_64")]
             Level::Avx2 | Level::Avx2Gather => std::arch::is_x86_feature_detected!("avx2"),
             #[cfg(target_arch = "x86_64")]
-            Level::Avx512 => {
+            Level::Avx512 | Level::Avx512Packed => {
                 std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("avx512f")
                     && std::arch::is_x86_feature_detected!("avx512vl")
@@ -110,13 +115,14 @@ impl Level {
         *BEST
     }
 
-    /// `baseline`, `avx2`, `avx2-gather` or `avx512` (any case).
+    /// `baseline`, `avx2`, `avx2-gather`, `avx512` or `avx512-packed` (any case).
     pub fn parse(name: &str) -> Option<Level> {
         match name.to_ascii_lowercase().as_str() {
             "baseline" | "sse2" => Some(Level::Baseline),
             "avx2" => Some(Level::Avx2),
             "avx2-gather" | "avx2gather" => Some(Level::Avx2Gather),
             "avx512" | "avx-512" => Some(Level::Avx512),
+            "avx512-packed" | "avx512packed" => Some(Level::Avx512Packed),
             _ => None,
         }
     }
@@ -152,12 +158,13 @@ impl Level {
         levels[i]
     }
 
-    pub fn all() -> [Level; 4] {
+    pub fn all() -> [Level; 5] {
         [
             Level::Baseline,
             Level::Avx2,
             Level::Avx2Gather,
             Level::Avx512,
+            Level::Avx512Packed,
         ]
     }
 
@@ -168,6 +175,7 @@ impl Level {
             Level::Avx2 => "avx2",
             Level::Avx2Gather => "avx2-gather",
             Level::Avx512 => "avx512",
+            Level::Avx512Packed => "avx512-packed",
         }
     }
 }
@@ -207,6 +215,7 @@ impl Core {
 /// branchy scalar pass.
 /// PACKED: the marked transform written for AVX2 by hand
 /// ([`ziggurat::transform_packed_avx2`]); only in callers compiled for AVX2.
+/// PACKED512: its AVX-512 form, only in callers compiled for AVX-512.
 #[inline(always)]
 fn generate_with<const HOW: u8>(c: &mut Core, out: &mut [f64]) {
     let Scratch { words, missed } = &mut *c.scratch;
@@ -224,6 +233,11 @@ fn generate_with<const HOW: u8>(c: &mut Core, out: &mut [f64]) {
             #[cfg(target_arch = "x86_64")]
             PACKED => unsafe {
                 ziggurat::transform_packed_avx2(c.tables, &words[..n], chunk, missed)
+            },
+            // SAFETY: as for PACKED, in functions compiled for AVX-512.
+            #[cfg(target_arch = "x86_64")]
+            PACKED512 => unsafe {
+                ziggurat::transform_packed_avx512(c.tables, &words[..n], chunk, missed)
             },
             _ => ziggurat::transform_marked(c.tables, &words[..n], chunk, missed),
         };
@@ -259,10 +273,18 @@ fn generate_avx512(c: &mut Core, out: &mut [f64]) {
     generate_with::<MARKED>(c, out)
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq,avx512bw")]
+#[inline(never)]
+fn generate_avx512_packed(c: &mut Core, out: &mut [f64]) {
+    generate_with::<PACKED512>(c, out)
+}
+
 const DISPATCH: u8 = 0;
 const BRANCHY: u8 = 1;
 const MARKED: u8 = 2;
 const PACKED: u8 = 3;
+const PACKED512: u8 = 4;
 
 #[inline(always)]
 fn stream_with<const HOW: u8, F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, mut f: F) {
@@ -355,6 +377,17 @@ fn fill_chunks_avx512<F: FnMut(usize, &mut [f64])>(
 }
 
 #[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq,avx512bw")]
+fn fill_chunks_avx512_packed<F: FnMut(usize, &mut [f64])>(
+    z: &mut Noise,
+    out: &mut [f64],
+    chunk: usize,
+    f: F,
+) {
+    fill_chunks_with::<PACKED512, F>(z, out, chunk, f)
+}
+
+#[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn stream_avx2<F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, f: F) {
     stream_with::<BRANCHY, F>(z, n, chunk, f)
@@ -372,6 +405,12 @@ fn stream_avx512<F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, f: F) 
     stream_with::<MARKED, F>(z, n, chunk, f)
 }
 
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq,avx512bw")]
+fn stream_avx512_packed<F: FnMut(&[f64])>(z: &mut Noise, n: usize, chunk: usize, f: F) {
+    stream_with::<PACKED512, F>(z, n, chunk, f)
+}
+
 impl Core {
     /// [`Core::generate`] ([`DISPATCH`]), or the generator for one instruction
     /// set inlined into a caller compiled for it ([`BRANCHY`], [`MARKED`]).
@@ -381,7 +420,8 @@ impl Core {
             DISPATCH => self.generate(out),
             BRANCHY => generate_with::<BRANCHY>(self, out),
             MARKED => generate_with::<MARKED>(self, out),
-            _ => generate_with::<PACKED>(self, out),
+            PACKED => generate_with::<PACKED>(self, out),
+            _ => generate_with::<PACKED512>(self, out),
         }
     }
 
@@ -395,6 +435,8 @@ impl Core {
             Level::Avx2Gather => unsafe { generate_avx2_gather(self, out) },
             #[cfg(target_arch = "x86_64")]
             Level::Avx512 => unsafe { generate_avx512(self, out) },
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx512Packed => unsafe { generate_avx512_packed(self, out) },
             _ => generate_baseline(self, out),
         }
     }
@@ -596,6 +638,8 @@ impl Noise {
             Level::Avx2Gather => unsafe { stream_avx2_gather(self, n, chunk, f) },
             #[cfg(target_arch = "x86_64")]
             Level::Avx512 => unsafe { stream_avx512(self, n, chunk, f) },
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx512Packed => unsafe { stream_avx512_packed(self, n, chunk, f) },
             _ => stream_with::<BRANCHY, F>(self, n, chunk, f),
         }
     }
@@ -624,6 +668,8 @@ impl Noise {
             Level::Avx2Gather => unsafe { fill_chunks_avx2_gather(self, out, chunk, f) },
             #[cfg(target_arch = "x86_64")]
             Level::Avx512 => unsafe { fill_chunks_avx512(self, out, chunk, f) },
+            #[cfg(target_arch = "x86_64")]
+            Level::Avx512Packed => unsafe { fill_chunks_avx512_packed(self, out, chunk, f) },
             _ => fill_chunks_with::<BRANCHY, F>(self, out, chunk, f),
         }
     }

@@ -281,6 +281,89 @@ pub unsafe fn transform_packed_avx2(
     any != 0
 }
 
+/// [`transform_packed_avx2`] eight words at a time in 512-bit registers: half the
+/// vector instructions per word, the fast-path test straight into a mask
+/// register, and one 8-bit shift of the miss bits per group. Same products, so
+/// the same bits.
+///
+/// # Safety
+/// The CPU must support AVX-512 F; `words.len()` must be a multiple of 8 and
+/// `out`, `missed` at least as long as [`transform_marked`] needs.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f")]
+#[inline]
+pub unsafe fn transform_packed_avx512(
+    t: &Tables,
+    words: &[u64],
+    out: &mut [f64],
+    missed: &mut [u64],
+) -> bool {
+    use std::arch::x86_64::*;
+    let n = words.len();
+    assert!(n.is_multiple_of(8) && out.len() >= n && missed.len() >= n.div_ceil(64));
+    let table = t.packed.as_ptr() as *const f64;
+    let one_bits = _mm512_set1_epi64(ONE_BITS as i64);
+    let one = _mm512_set1_pd(1.0);
+    let top = _mm512_set1_epi64(i64::MIN);
+    let mut any = 0u64;
+    for (c, m) in missed.iter_mut().enumerate().take(n.div_ceil(64)) {
+        let (start, end) = (64 * c, n.min(64 * c + 64));
+        let mut bits = 0u64;
+        for j in (start..end).step_by(8) {
+            // SAFETY: j + 7 < n <= words.len(), out.len(); indices < LAYERS, so
+            // every entry read is inside `t.packed` (16-byte aligned); volatile
+            // loads as in the AVX2 version.
+            unsafe {
+                let wp = words.as_ptr().add(j);
+                let e = |k: usize| {
+                    _mm_load_pd(
+                        table.add(2 * ((std::ptr::read_volatile(wp.add(k)) & LAYER_MASK) as usize)),
+                    )
+                };
+                // Entries (width, accept) of words 0, 2, 4, 6 in a, of 1, 3, 5, 7
+                // in b: the unpacks then give each word's pair in its own slot.
+                let half =
+                    |p: __m128d, q: __m128d| _mm256_insertf128_pd(_mm256_castpd128_pd256(p), q, 1);
+                let a = _mm512_insertf64x4(
+                    _mm512_castpd256_pd512(half(e(0), e(2))),
+                    half(e(4), e(6)),
+                    1,
+                );
+                let b = _mm512_insertf64x4(
+                    _mm512_castpd256_pd512(half(e(1), e(3))),
+                    half(e(5), e(7)),
+                    1,
+                );
+                let mul = _mm512_unpacklo_pd(a, b);
+                let accept = _mm512_castpd_si512(_mm512_unpackhi_pd(a, b));
+                let w = _mm512_loadu_si512(wp as *const __m512i);
+                let u = _mm512_sub_pd(
+                    _mm512_castsi512_pd(_mm512_or_si512(_mm512_srli_epi64(w, U_SHIFT), one_bits)),
+                    one,
+                );
+                let sign = _mm512_and_si512(_mm512_slli_epi64(w, SIGN_SHIFT), top);
+                let x = _mm512_castsi512_pd(_mm512_xor_si512(
+                    _mm512_castpd_si512(_mm512_mul_pd(u, mul)),
+                    sign,
+                ));
+                // Two 256-bit stores: `out` may be x itself (16-byte aligned), where
+                // every 512-bit store would straddle two cache lines.
+                let o = out.as_mut_ptr().add(j);
+                _mm256_storeu_pd(o, _mm512_castpd512_pd256(x));
+                _mm256_storeu_pd(o.add(4), _mm512_extractf64x4_pd(x, 1));
+                let fast = _mm512_cmpgt_epi64_mask(accept, _mm512_xor_si512(w, top));
+                bits = (bits >> 8) | ((!fast as u64 & 0xFF) << 56);
+            }
+        }
+        if end - start < 64 {
+            bits >>= 64 - (end - start);
+        }
+        *m = bits;
+        any |= bits;
+    }
+    any != 0
+}
+
 /// Resolve the words marked by [`transform_marked`], in order.
 #[inline(always)]
 pub fn fix_marked(t: &Tables, words: &[u64], out: &mut [f64], missed: &[u64], side: &mut Xoshiro) {
@@ -400,6 +483,32 @@ mod tests {
         if !std::arch::is_x86_feature_detected!("avx2") {
             return;
         }
+        packed_transform_matches_the_portable_one(4, |t, w, out, missed| {
+            // SAFETY: AVX2 was detected above; callers pass multiples of 4.
+            unsafe { transform_packed_avx2(t, w, out, missed) }
+        });
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn packed_avx512_transform_matches_the_portable_one() {
+        if !std::arch::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512 here: not tested");
+            return;
+        }
+        packed_transform_matches_the_portable_one(8, |t, w, out, missed| {
+            // SAFETY: AVX-512 F was detected above; callers pass multiples of 8.
+            unsafe { transform_packed_avx512(t, w, out, missed) }
+        });
+    }
+
+    /// `packed` (taking lengths that are multiples of `step`) against
+    /// [`transform_marked`], bit for bit after [`fix_marked`].
+    #[cfg(target_arch = "x86_64")]
+    fn packed_transform_matches_the_portable_one(
+        step: usize,
+        packed: impl Fn(&Tables, &[u64], &mut [f64], &mut [u64]) -> bool,
+    ) {
         let t = &*TABLES;
         let mut rng = Xoshiro::from_state([1, 2, 3, 4]);
         let mut words: Vec<u64> = (0..4096).map(|_| rng.next_u64()).collect();
@@ -409,16 +518,19 @@ mod tests {
                 words.push((w & !LAYER_MASK) | i as u64);
             }
         }
-        words.truncate(words.len() / 4 * 4);
-        for len in [4, 8, 60, 64, 68, 252, 256, words.len()] {
+        words.truncate(words.len() / 8 * 8);
+        let odd_fours: &[usize] = if step == 4 { &[4, 60, 68, 252] } else { &[] };
+        for &len in [8, 16, 56, 64, 72, 248, 256, words.len()]
+            .iter()
+            .chain(odd_fours)
+        {
             let w = &words[..len];
-            let finish = |packed: bool| {
+            let finish = |packed_one: bool| {
                 let mut out = vec![0.0; len];
                 let mut missed = vec![0u64; len.div_ceil(64)];
                 let mut side = Xoshiro::from_state([9, 8, 7, 6]);
-                // SAFETY: AVX2 was detected above; len is a multiple of 4.
-                let any = if packed {
-                    unsafe { transform_packed_avx2(t, w, &mut out, &mut missed) }
+                let any = if packed_one {
+                    packed(t, w, &mut out, &mut missed)
                 } else {
                     transform_marked(t, w, &mut out, &mut missed)
                 };
