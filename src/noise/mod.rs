@@ -73,8 +73,9 @@ pub enum Level {
     Avx512,
     /// x86-64 with AVX-512: the lanes in 512-bit registers with native rotates
     /// and the hand-written transform eight words at a time
-    /// ([`ziggurat::transform_packed_avx512`]). Measured 1.2 - 1.3x faster than
-    /// the gathers and ~10 % faster than `Avx2Gather` on a Zen 5 host.
+    /// ([`ziggurat::transform_packed_avx512`]). Measured on a Zen 5 host: 0.76 -
+    /// 0.84 ns per normal, against 0.96 - 1.11 for `Avx2Gather` and 1.10 - 1.24
+    /// for the gathers of `Avx512`.
     Avx512Packed,
 }
 
