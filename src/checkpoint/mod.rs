@@ -209,6 +209,7 @@ mod tests {
     fn write_read_and_refusals() {
         let dir = std::env::temp_dir().join(format!("flicker-ckpt-{}", std::process::id()));
         let p = dir.join("a.h5.checkpoint");
+        let _one_writer = crate::io::TEMP_LOCK.lock();
         write(&p, &header(), b"body").unwrap();
         let l = read(&p).unwrap();
         assert_eq!(l.header, header());

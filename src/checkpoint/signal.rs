@@ -29,14 +29,15 @@ impl Stop {
             let repeat = again.clone();
             let action = move || {
                 if repeat.load(Ordering::SeqCst) {
+                    crate::io::unlink_partial();
                     let msg = SECOND_SIGNAL.as_bytes();
-                    // Only async-signal-safe calls here: write(2) and _exit.
+                    // Only async-signal-safe calls here: unlink(2), write(2) and _exit.
                     // SAFETY: a valid buffer of msg.len() bytes, written to stderr.
                     let _ = unsafe { libc::write(2, msg.as_ptr().cast(), msg.len()) };
                     signal_hook::low_level::exit(128 + sig);
                 }
             };
-            // SAFETY: the action only loads an atomic, writes and exits.
+            // SAFETY: the action only loads atomics, unlinks, writes and exits.
             unsafe { signal_hook::low_level::register(sig, action) }.map_err(fail)?;
             signal_hook::flag::register(sig, again.clone()).map_err(fail)?;
             signal_hook::flag::register_usize(sig, which.clone(), sig as usize).map_err(fail)?;

@@ -13,7 +13,47 @@ pub fn temp_path(path: &Path) -> PathBuf {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    note_partial(&tmp);
+    tmp
+}
+
+/// The temporary file written last, as a NUL-terminated path that is never
+/// freed: the second-signal handler may read it at any moment.
+#[cfg(unix)]
+static PARTIAL: std::sync::atomic::AtomicPtr<std::ffi::c_char> =
+    std::sync::atomic::AtomicPtr::new(std::ptr::null_mut());
+
+/// Unit tests that write files hold it: the temporary file named last is
+/// process-wide.
+#[cfg(test)]
+pub(crate) static TEMP_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn note_partial(tmp: &Path) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        if let Ok(c) = std::ffi::CString::new(tmp.as_os_str().as_bytes()) {
+            // Leaked on purpose (a few bytes per file written), see PARTIAL.
+            PARTIAL.store(c.into_raw(), std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = tmp;
+}
+
+/// Remove the temporary file being written, if any, for a quit at once on a
+/// second signal: only an atomic load and unlink(2), both async-signal-safe.
+/// A name already renamed into place or removed is simply not found.
+pub fn unlink_partial() {
+    #[cfg(unix)]
+    {
+        let p = PARTIAL.load(std::sync::atomic::Ordering::SeqCst);
+        if !p.is_null() {
+            // SAFETY: p came from CString::into_raw and is never freed.
+            unsafe { libc::unlink(p) };
+        }
+    }
 }
 
 /// Where a path leads once links and `..` are resolved; for a file not made yet,
@@ -151,4 +191,28 @@ pub fn write_text(path: &Path, text: &str) -> Result<()> {
     let tmp = temp_path(path);
     std::fs::write(&tmp, text).map_err(|e| Error::runtime(format!("{}: {e}", path.display())))?;
     commit(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    /// What the second-signal handler removes is the temporary file named last,
+    /// never the finished file it is renamed to.
+    #[cfg(unix)]
+    #[test]
+    fn unlink_partial_removes_the_file_being_written() {
+        let _one_writer = super::TEMP_LOCK.lock();
+        let dir = std::env::temp_dir().join(format!("flicker-partial-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("result.h5");
+        let tmp = super::temp_path(&out);
+        std::fs::write(&tmp, b"half").unwrap();
+        super::unlink_partial();
+        assert!(!tmp.exists());
+        let tmp = super::temp_path(&out);
+        std::fs::write(&tmp, b"whole").unwrap();
+        super::commit(&tmp, &out).unwrap();
+        super::unlink_partial();
+        assert_eq!(std::fs::read(&out).unwrap(), b"whole");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
