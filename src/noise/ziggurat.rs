@@ -228,57 +228,43 @@ pub unsafe fn transform_packed_avx2(
     let one_bits = _mm256_set1_epi64x(ONE_BITS as i64);
     let one = _mm256_set1_pd(1.0);
     let top = _mm256_set1_epi64x(i64::MIN);
-    let mut any = 0u64;
-    for (c, m) in missed.iter_mut().enumerate().take(n.div_ceil(64)) {
-        let (start, end) = (64 * c, n.min(64 * c + 64));
-        // Each group's 4 bits enter at the top and move down 4 per group, so
-        // every shift is by a constant.
-        let mut bits = 0u64;
-        for j in (start..end).step_by(4) {
-            // SAFETY: j + 3 < n <= words.len(), out.len(); indices < LAYERS,
-            // so every entry read is inside `t.packed` (16-byte aligned). The
-            // volatile loads keep the indices on the integer side (LLVM
-            // otherwise extracts them from the vector of words).
-            unsafe {
-                let wp = words.as_ptr().add(j);
-                let e = |k: usize| {
-                    table.add(2 * ((std::ptr::read_volatile(wp.add(k)) & LAYER_MASK) as usize))
-                };
-                let a = _mm256_insertf128_pd(
-                    _mm256_castpd128_pd256(_mm_load_pd(e(0))),
-                    _mm_load_pd(e(2)),
-                    1,
-                );
-                let b = _mm256_insertf128_pd(
-                    _mm256_castpd128_pd256(_mm_load_pd(e(1))),
-                    _mm_load_pd(e(3)),
-                    1,
-                );
-                let mul = _mm256_unpacklo_pd(a, b);
-                let accept = _mm256_castpd_si256(_mm256_unpackhi_pd(a, b));
-                let w = _mm256_loadu_si256(wp as *const __m256i);
-                let u = _mm256_sub_pd(
-                    _mm256_castsi256_pd(_mm256_or_si256(
-                        _mm256_srli_epi64(w, U_SHIFT as i32),
-                        one_bits,
-                    )),
-                    one,
-                );
-                let sign = _mm256_and_si256(_mm256_slli_epi64(w, SIGN_SHIFT as i32), top);
-                let x = _mm256_xor_pd(_mm256_mul_pd(u, mul), _mm256_castsi256_pd(sign));
-                _mm256_storeu_pd(out.as_mut_ptr().add(j), x);
-                let fast = _mm256_cmpgt_epi64(accept, _mm256_xor_si256(w, top));
-                let miss = !_mm256_movemask_pd(_mm256_castsi256_pd(fast)) as u64 & 0xF;
-                bits = (bits >> 4) | (miss << 60);
-            }
+    collect_misses::<4>(n, missed, |j| {
+        // SAFETY: j + 3 < n <= words.len(), out.len(); indices < LAYERS, so
+        // every entry read is inside `t.packed` (16-byte aligned). The volatile
+        // loads keep the indices on the integer side (LLVM otherwise extracts
+        // them from the vector of words).
+        unsafe {
+            let wp = words.as_ptr().add(j);
+            let e = |k: usize| {
+                table.add(2 * ((std::ptr::read_volatile(wp.add(k)) & LAYER_MASK) as usize))
+            };
+            let a = _mm256_insertf128_pd(
+                _mm256_castpd128_pd256(_mm_load_pd(e(0))),
+                _mm_load_pd(e(2)),
+                1,
+            );
+            let b = _mm256_insertf128_pd(
+                _mm256_castpd128_pd256(_mm_load_pd(e(1))),
+                _mm_load_pd(e(3)),
+                1,
+            );
+            let mul = _mm256_unpacklo_pd(a, b);
+            let accept = _mm256_castpd_si256(_mm256_unpackhi_pd(a, b));
+            let w = _mm256_loadu_si256(wp as *const __m256i);
+            let u = _mm256_sub_pd(
+                _mm256_castsi256_pd(_mm256_or_si256(
+                    _mm256_srli_epi64(w, U_SHIFT as i32),
+                    one_bits,
+                )),
+                one,
+            );
+            let sign = _mm256_and_si256(_mm256_slli_epi64(w, SIGN_SHIFT as i32), top);
+            let x = _mm256_xor_pd(_mm256_mul_pd(u, mul), _mm256_castsi256_pd(sign));
+            _mm256_storeu_pd(out.as_mut_ptr().add(j), x);
+            let fast = _mm256_cmpgt_epi64(accept, _mm256_xor_si256(w, top));
+            !_mm256_movemask_pd(_mm256_castsi256_pd(fast)) as u64 & 0xF
         }
-        if end - start < 64 {
-            bits >>= 64 - (end - start);
-        }
-        *m = bits;
-        any |= bits;
-    }
-    any != 0
+    })
 }
 
 /// [`transform_packed_avx2`] eight words at a time in 512-bit registers: half the
@@ -305,55 +291,70 @@ pub unsafe fn transform_packed_avx512(
     let one_bits = _mm512_set1_epi64(ONE_BITS as i64);
     let one = _mm512_set1_pd(1.0);
     let top = _mm512_set1_epi64(i64::MIN);
+    collect_misses::<8>(n, missed, |j| {
+        // SAFETY: j + 7 < n <= words.len(), out.len(); indices < LAYERS, so
+        // every entry read is inside `t.packed` (16-byte aligned); volatile
+        // loads as in the AVX2 version.
+        unsafe {
+            let wp = words.as_ptr().add(j);
+            let e = |k: usize| {
+                _mm_load_pd(
+                    table.add(2 * ((std::ptr::read_volatile(wp.add(k)) & LAYER_MASK) as usize)),
+                )
+            };
+            // Entries (width, accept) of words 0, 2, 4, 6 in a, of 1, 3, 5, 7
+            // in b: the unpacks then give each word's pair in its own slot.
+            let half =
+                |p: __m128d, q: __m128d| _mm256_insertf128_pd(_mm256_castpd128_pd256(p), q, 1);
+            let a = _mm512_insertf64x4(
+                _mm512_castpd256_pd512(half(e(0), e(2))),
+                half(e(4), e(6)),
+                1,
+            );
+            let b = _mm512_insertf64x4(
+                _mm512_castpd256_pd512(half(e(1), e(3))),
+                half(e(5), e(7)),
+                1,
+            );
+            let mul = _mm512_unpacklo_pd(a, b);
+            let accept = _mm512_castpd_si512(_mm512_unpackhi_pd(a, b));
+            let w = _mm512_loadu_si512(wp as *const __m512i);
+            let u = _mm512_sub_pd(
+                _mm512_castsi512_pd(_mm512_or_si512(_mm512_srli_epi64(w, U_SHIFT), one_bits)),
+                one,
+            );
+            let sign = _mm512_and_si512(_mm512_slli_epi64(w, SIGN_SHIFT), top);
+            let x = _mm512_castsi512_pd(_mm512_xor_si512(
+                _mm512_castpd_si512(_mm512_mul_pd(u, mul)),
+                sign,
+            ));
+            // Two 256-bit stores: `out` may be x itself (16-byte aligned), where
+            // every 512-bit store would straddle two cache lines.
+            let o = out.as_mut_ptr().add(j);
+            _mm256_storeu_pd(o, _mm512_castpd512_pd256(x));
+            _mm256_storeu_pd(o.add(4), _mm512_extractf64x4_pd(x, 1));
+            let fast = _mm512_cmpgt_epi64_mask(accept, _mm512_xor_si512(w, top));
+            !fast as u64 & 0xFF
+        }
+    })
+}
+
+/// The chunk loop of the hand-written transforms: `group(j)` transforms words
+/// j .. j + G and returns their miss bits (bit k for word j + k); each 64-word
+/// chunk's bits are gathered into `missed`, entering at the top and moving down
+/// G per group, so that every shift is by a constant. Whether any word missed.
+#[inline(always)]
+fn collect_misses<const G: usize>(
+    n: usize,
+    missed: &mut [u64],
+    mut group: impl FnMut(usize) -> u64,
+) -> bool {
     let mut any = 0u64;
     for (c, m) in missed.iter_mut().enumerate().take(n.div_ceil(64)) {
         let (start, end) = (64 * c, n.min(64 * c + 64));
         let mut bits = 0u64;
-        for j in (start..end).step_by(8) {
-            // SAFETY: j + 7 < n <= words.len(), out.len(); indices < LAYERS, so
-            // every entry read is inside `t.packed` (16-byte aligned); volatile
-            // loads as in the AVX2 version.
-            unsafe {
-                let wp = words.as_ptr().add(j);
-                let e = |k: usize| {
-                    _mm_load_pd(
-                        table.add(2 * ((std::ptr::read_volatile(wp.add(k)) & LAYER_MASK) as usize)),
-                    )
-                };
-                // Entries (width, accept) of words 0, 2, 4, 6 in a, of 1, 3, 5, 7
-                // in b: the unpacks then give each word's pair in its own slot.
-                let half =
-                    |p: __m128d, q: __m128d| _mm256_insertf128_pd(_mm256_castpd128_pd256(p), q, 1);
-                let a = _mm512_insertf64x4(
-                    _mm512_castpd256_pd512(half(e(0), e(2))),
-                    half(e(4), e(6)),
-                    1,
-                );
-                let b = _mm512_insertf64x4(
-                    _mm512_castpd256_pd512(half(e(1), e(3))),
-                    half(e(5), e(7)),
-                    1,
-                );
-                let mul = _mm512_unpacklo_pd(a, b);
-                let accept = _mm512_castpd_si512(_mm512_unpackhi_pd(a, b));
-                let w = _mm512_loadu_si512(wp as *const __m512i);
-                let u = _mm512_sub_pd(
-                    _mm512_castsi512_pd(_mm512_or_si512(_mm512_srli_epi64(w, U_SHIFT), one_bits)),
-                    one,
-                );
-                let sign = _mm512_and_si512(_mm512_slli_epi64(w, SIGN_SHIFT), top);
-                let x = _mm512_castsi512_pd(_mm512_xor_si512(
-                    _mm512_castpd_si512(_mm512_mul_pd(u, mul)),
-                    sign,
-                ));
-                // Two 256-bit stores: `out` may be x itself (16-byte aligned), where
-                // every 512-bit store would straddle two cache lines.
-                let o = out.as_mut_ptr().add(j);
-                _mm256_storeu_pd(o, _mm512_castpd512_pd256(x));
-                _mm256_storeu_pd(o.add(4), _mm512_extractf64x4_pd(x, 1));
-                let fast = _mm512_cmpgt_epi64_mask(accept, _mm512_xor_si512(w, top));
-                bits = (bits >> 8) | ((!fast as u64 & 0xFF) << 56);
-            }
+        for j in (start..end).step_by(G) {
+            bits = (bits >> G) | (group(j) << (64 - G));
         }
         if end - start < 64 {
             bits >>= 64 - (end - start);
