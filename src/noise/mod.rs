@@ -100,7 +100,7 @@ impl Level {
     }
 
     /// The level the generator runs at, chosen once per process: `FLICKER_SIMD`
-    /// (`baseline`, `avx2`, `avx512`) if set, otherwise the fastest available
+    /// (any name [`Level::parse`] takes) if set, otherwise the fastest available
     /// level by a short timing at start-up. Timing rather than "the widest"
     /// because on a shared host AVX-512 can lose to AVX2 by 1.4x (its 8-wide
     /// gathers suffer most from a busy sibling hyperthread). Every level gives
