@@ -247,7 +247,7 @@ impl ScatteringSpec {
     fn fit(&self, s: &[f64], s_ref: &[f64]) -> (f64, f64) {
         let (mut xs, mut ys) = (Vec::new(), Vec::new());
         for l in self.fit_lags() {
-            if s_ref[l] >= 0.02 && s_ref[l] <= 0.98 && s[l] > 0.0 && s[l] < 1.0 {
+            if FIT_S_REF.contains(&s_ref[l]) && s[l] > 0.0 && s[l] < 1.0 {
                 xs.push((l as f64 * self.dt_lag).ln());
                 ys.push((-s[l].ln()).ln());
             }
@@ -277,9 +277,9 @@ impl ScatteringSpec {
         };
         let usable = lags
             .iter()
-            .filter(|&&l| (0.02..=0.98).contains(&s_ref[l]))
+            .filter(|&&l| FIT_S_REF.contains(&s_ref[l]))
             .count();
-        let hint = if s_ref[b] > 0.98 {
+        let hint = if s_ref[b] > *FIT_S_REF.end() {
             "it decays too little there: raise observe.scattering.fit_t_max (and max_lag) or k"
         } else {
             "it has decayed there: lower observe.scattering.fit_t_min or k"
@@ -299,7 +299,7 @@ impl ScatteringSpec {
     fn fit_power(&self, s: &[f64], s_ref: &[f64]) -> f64 {
         let (mut xs, mut ys) = (Vec::new(), Vec::new());
         for l in self.fit_lags() {
-            if s_ref[l] >= 0.02 && s_ref[l] <= 0.98 && s[l] > 0.0 {
+            if FIT_S_REF.contains(&s_ref[l]) && s[l] > 0.0 {
                 xs.push((l as f64 * self.dt_lag).ln());
                 ys.push(s[l].ln());
             }
@@ -347,6 +347,10 @@ impl ScatteringSpec {
             .collect()
     }
 }
+
+/// The theory S a lag must have to enter the fits: where ln(-ln S) is neither
+/// dominated by noise near 1 nor by the tail near 0.
+const FIT_S_REF: std::ops::RangeInclusive<f64> = 0.02..=0.98;
 
 fn fmt(x: f64) -> String {
     format!("{x:.3e}")
