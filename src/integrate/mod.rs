@@ -241,6 +241,12 @@ pub trait Integrator: Send + Sync {
 /// each): a few KiB of x, D and B, well inside L1.
 const CHUNK: usize = 128;
 
+/// Above this many bytes of x, D and B, a 1x1 block's update asks for the next
+/// run's operands ahead ([`prefetch`]). Measured on a Zen 5 host (1 MiB L2):
+/// 5 - 20 % faster at n = 1024 (25 MB, from memory), 2 - 3 % slower at n <= 512
+/// (from L2 and L3, where the prefetches only cost instructions).
+const PREFETCH_MIN_BYTES: usize = 8 << 20;
+
 /// z[2i] *= b[i], z[2i + 1] *= b[i]: the real and imaginary parts of mode i
 /// scaled by its B (an equilibrium draw, in place).
 #[inline(always)]
@@ -261,6 +267,25 @@ fn scale_pairs(z: &mut [f64], b: &[f64]) {
         z[0] *= bb;
         z[1] *= bb;
     }
+}
+
+/// Ask for the cache lines of `v` to be brought to L1 (a hint: no fault, no
+/// effect on results). Not used for the equilibrium draw: there x is written
+/// as the normals are drawn, which the hardware prefetcher follows (measured:
+/// no gain at n = 1024).
+#[inline(always)]
+fn prefetch<T>(v: &[T]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let p = v.as_ptr() as *const i8;
+        for off in (0..std::mem::size_of_val(v)).step_by(64) {
+            // SAFETY: a prefetch never faults; the address is inside `v`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.add(off)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
 }
 
 /// x <- d x + b (z_re + i z_im) for a run of complex modes of a 1x1 block.
@@ -301,6 +326,9 @@ pub struct BlockMap {
     /// 1x1 blocks: for each run of [`CHUNK`] complex modes, whether D is exactly
     /// zero throughout (then x = B z there, without reading x or D).
     zero_runs: Vec<bool>,
+    /// 1x1 blocks: whether x, D and B are too large for the caches, so that the
+    /// update prefetches ([`PREFETCH_MIN_BYTES`]).
+    prefetch: bool,
 }
 
 impl BlockMap {
@@ -310,6 +338,7 @@ impl BlockMap {
     /// n; +30 % at n = 256), and x * 0 is what the update used for them anyway.
     pub fn new(comps: Vec<usize>, mut d: PerMode, b: PerMode, n_complex: usize) -> Self {
         let d_zero = d.data.iter().all(|&v| v == 0.0);
+        let prefetch = d.dim == 1 && n_complex * (16 + 8 + 8) > PREFETCH_MIN_BYTES;
         let mut zero_runs = Vec::new();
         if d.dim == 1 {
             let dc = &mut d.data[..n_complex];
@@ -329,6 +358,7 @@ impl BlockMap {
             b,
             d_zero,
             zero_runs,
+            prefetch,
         }
     }
 }
@@ -389,6 +419,15 @@ pub fn apply_affine(x: &mut Fields, n_complex: usize, map: &BlockMap, noise: &mu
             |zn| {
                 let len = zn.len() / 2;
                 let zero = *runs.next().expect("one flag per run");
+                if map.prefetch {
+                    // The next run's operands, requested now so that they
+                    // arrive while its normals are drawn: the hardware
+                    // prefetcher sees no access to them then.
+                    let next = (k + len).min(fc.len())..(k + 2 * len).min(fc.len());
+                    prefetch(&fc[next.clone()]);
+                    prefetch(&dc[next.clone()]);
+                    prefetch(&bc[next]);
+                }
                 affine_1x1(
                     &mut fc[k..k + len],
                     &dc[k..k + len],
