@@ -1,5 +1,9 @@
 //! Command line: `flicker run | check | theory | fit | tradeoff | merge | dispersion`.
 
+// The doc comments on the clap structs here are the `--help` text, written for
+// the terminal: brackets and angle brackets in them are literal, not rustdoc.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 use crate::checkpoint::{self, signal::Stop};
 use crate::ensemble;
 use crate::error::{Error, Result};

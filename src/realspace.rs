@@ -49,7 +49,7 @@ impl ToReal {
         }
     }
 
-    /// h(x) = (1/A) sum_q h_q e^{i q.x} at the grid points, row-major [y][x] into `out`.
+    /// h(x) = (1/A) sum_q h_q e^{i q.x} at the grid points, row-major `[y][x]` into `out`.
     pub fn transform(&mut self, ms: &ModeSet, packed: &[Complex64], out: &mut [f64]) {
         let n = self.plans.n;
         let h = n / 2;

@@ -11,6 +11,10 @@
 //! unstable, as is a run that blows up. Outputs: `tradeoff.csv`, `tradeoff.h5`
 //! (group `tradeoff`) and the Pareto figure `tradeoff.svg`.
 
+// The doc comments on the clap structs here are the `--help` text, written for
+// the terminal: brackets and angle brackets in them are literal, not rustdoc.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 use crate::cli::SceneArgs;
 use crate::ensemble;
 use crate::error::{Error, Result};
@@ -1139,7 +1143,7 @@ pub fn table(base: &Base, sweep: &Sweep) -> String {
     r
 }
 
-/// Default output folder: results/<scene name>-tradeoff/.
+/// Default output folder: `results/<scene name>-tradeoff/`.
 pub fn default_dir(scene: &Scene) -> PathBuf {
     Path::new("results").join(format!("{}-tradeoff", scene.name))
 }

@@ -1,5 +1,9 @@
 //! `flicker dispersion`: the command, its HDF5 sections, printed table and figure.
 
+// The doc comments on the clap structs here are the `--help` text, written for
+// the terminal: brackets and angle brackets in them are literal, not rustdoc.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 use super::{Dispersion, Model, Params, compute, critical_mu, critical_y};
 use crate::error::Result;
 use crate::io::h5::{self, Meta};

@@ -5,7 +5,7 @@
 
 use num_complex::Complex64 as C;
 
-/// A polynomial sum_k c[k] z^k.
+/// A polynomial sum_k c_k z^k.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Poly(pub Vec<C>);
 

@@ -1,6 +1,6 @@
 //! Integrators for models with a nonlinear force (PHYSICS.md §7): the
 //! harmonic part of every 1x1 block exact (the per-q OU maps of
-//! [`AffineMaps::exact`]), the nonlinear force N(x) explicit.
+//! [`AffineMaps::exact`](super::exact::AffineMaps::exact)), the nonlinear force N(x) explicit.
 //!
 //! Convention: dx_q/dt = -Lambda (E x_q + N_q(x)) + xi_q, where N_q is the
 //! transform of the functional derivative of the nonlinear energy V (so for a

@@ -1,7 +1,7 @@
 //! The scene of a nearly planar Helfrich sheet under a global area constraint
 //! (Foltin section III, docs/area-constraint.md): `membrane.area_constraint = true`
 //! makes the tension the multiplier that keeps the excess area fixed; `false` runs
-//! the same path at a fixed tension for comparison. Read with the shared [`Reader`].
+//! the same path at a fixed tension for comparison. Read with the shared `Reader`.
 
 use super::{Bins, Error, Range, Reader, Result, read_sheet_and_box, with_reader};
 use crate::kinetics::Kinetics;
@@ -45,9 +45,9 @@ pub struct AreaScene {
     pub replicas: u64,
     pub seed: u64,
     pub start: Start,
-    /// Bump observation interval [steps] (deterministic runs).
+    /// Bump observation interval, steps (deterministic runs).
     pub bump_every: u64,
-    /// Spectrum observation interval [steps] and bins (stochastic runs).
+    /// Spectrum observation interval, steps, and bins (stochastic runs).
     pub spectrum_every: u64,
     pub bins: Bins,
     pub overrides: Vec<String>,

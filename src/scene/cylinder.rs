@@ -1,5 +1,5 @@
 //! The scene of `membrane.model = "cylinder"` (Foltin's nearly cylindrical
-//! membrane, docs/cylinder.md): its own key set, read with the shared [`Reader`]
+//! membrane, docs/cylinder.md): its own key set, read with the shared `Reader`
 //! so that errors look like every other scene's.
 
 use super::{Error, Range, Reader, Result, with_reader};
