@@ -241,11 +241,12 @@ pub trait Integrator: Send + Sync {
 /// each): a few KiB of x, D and B, well inside L1.
 const CHUNK: usize = 128;
 
-/// Above this many bytes of x, D and B, a 1x1 block's update asks for the next
-/// run's operands ahead ([`prefetch`]). Measured on a Zen 5 host (1 MiB L2):
-/// 5 - 20 % faster at n = 1024 (25 MB, from memory), 2 - 3 % slower at n <= 512
-/// (from L2 and L3, where the prefetches only cost instructions).
-const PREFETCH_MIN_BYTES: usize = 8 << 20;
+/// Above this many bytes of x, D and B, a 1x1 block's update is memory-bound
+/// and asks for the next run's operands ahead ([`prefetch`]). Measured on a
+/// Zen 5 host (1 MiB L2): 5 - 20 % faster at n = 1024 (25 MB, from memory),
+/// 2 - 3 % slower at n <= 512 (from L2 and L3, where the prefetches only cost
+/// instructions).
+const MEMORY_BOUND_BYTES: usize = 8 << 20;
 
 /// z[2i] *= b[i], z[2i + 1] *= b[i]: the real and imaginary parts of mode i
 /// scaled by its B (an equilibrium draw, in place).
@@ -327,7 +328,7 @@ pub struct BlockMap {
     /// zero throughout (then x = B z there, without reading x or D).
     zero_runs: Vec<bool>,
     /// 1x1 blocks: whether x, D and B are too large for the caches, so that the
-    /// update prefetches ([`PREFETCH_MIN_BYTES`]).
+    /// update prefetches ([`MEMORY_BOUND_BYTES`]).
     prefetch: bool,
 }
 
@@ -338,7 +339,7 @@ impl BlockMap {
     /// n; +30 % at n = 256), and x * 0 is what the update used for them anyway.
     pub fn new(comps: Vec<usize>, mut d: PerMode, b: PerMode, n_complex: usize) -> Self {
         let d_zero = d.data.iter().all(|&v| v == 0.0);
-        let prefetch = d.dim == 1 && n_complex * (16 + 8 + 8) > PREFETCH_MIN_BYTES;
+        let prefetch = d.dim == 1 && n_complex * (16 + 8 + 8) > MEMORY_BOUND_BYTES;
         let mut zero_runs = Vec::new();
         if d.dim == 1 {
             let dc = &mut d.data[..n_complex];
@@ -498,14 +499,26 @@ mod tests {
     /// the plain formula leaves it.
     #[test]
     fn fused_1x1_update_matches_the_plain_formula() {
-        let (n_complex, modes) = (1000, 1003);
+        // The second size is above MEMORY_BOUND_BYTES: the prefetching path.
+        for n_complex in [1000, 300_000] {
+            fused_1x1_case(n_complex);
+        }
+    }
+
+    fn fused_1x1_case(n_complex: usize) {
+        let modes = n_complex + 3;
+        assert_eq!(
+            n_complex * 32 > MEMORY_BOUND_BYTES,
+            n_complex > 1000,
+            "sizes on both sides of the prefetch threshold"
+        );
         let coef = |i: usize| 0.5 + (i as f64 * 0.37).sin().abs();
         let b: Vec<f64> = (0..modes).map(coef).collect();
         let cases: [Vec<f64>; 3] = [
             vec![0.0; modes],
             (0..modes)
                 .map(|i| {
-                    if (200..460).contains(&i) {
+                    if (200..460).contains(&i) || (100_000..140_000).contains(&i) {
                         0.0
                     } else {
                         coef(i + 7) * 0.9
