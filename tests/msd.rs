@@ -23,8 +23,13 @@ fn max_abs_z(secs: &[flicker::observe::Section], theory: &[f64]) -> f64 {
         .fold(0.0, |a, z| a.max(z.abs()))
 }
 
+/// The largest |z| of 40 lags: 4, as in the rest of the suite. At 3 a fresh seed
+/// would fail now and then without any error (P(max > 3) is a few per cent for 40
+/// lags, even correlated ones); a 15 % wrong coefficient gives 20 - 35.
+const MAX_Z: f64 = 4.0;
+
 #[test]
-fn msd_within_three_errors_of_the_finite_box_sum_at_every_lag() {
+fn msd_within_four_errors_of_the_finite_box_sum_at_every_lag() {
     for (label, kin, wrong) in [
         (
             "zimm",
@@ -43,7 +48,7 @@ fn msd_within_three_errors_of_the_finite_box_sum_at_every_lag() {
         let zmax = max_abs_z(&secs, &th);
         eprintln!("{label}: largest |z| over lags = {zmax:.2}");
         assert!(
-            zmax < 3.0,
+            zmax < MAX_Z,
             "{label}: MSD off the finite-box sum by {zmax:.2} errors"
         );
         // The same data against the theory of a 15% wrong kinetic coefficient must fail.
@@ -51,7 +56,7 @@ fn msd_within_three_errors_of_the_finite_box_sum_at_every_lag() {
         let zw = max_abs_z(&secs, data(section(&wrong_th, "msd"), "dh2_theory"));
         eprintln!("{label} vs 15% wrong coefficient (must fail): largest |z| = {zw:.2}");
         assert!(
-            zw > 3.0,
+            zw > MAX_Z,
             "{label}: a 15% wrong kinetic coefficient went undetected"
         );
     }
