@@ -5,7 +5,7 @@
 
 use super::{
     Accumulator, BLOCK_BUDGET, Data, ObserverSpec, Section, SeriesSet, SeriesShape, bin_factors,
-    block_len_for, fit_rate, rows_to_show, weighted_line, z_stats,
+    block_len_for, fit_rate, fixed_weight_line, rows_to_show, z_stats,
 };
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
@@ -444,21 +444,24 @@ impl CorrelationSpec {
             .iter()
             .map(|&b| (self.bins.q[b].ln(), rate[b].ln(), rate_err[b] / rate[b]))
             .collect();
-        let (zd, ze, chi2, dof) = weighted_line(&pts);
-        // The bins are independent modes, so chi^2/dof > 1 means scatter beyond
-        // the error bars (a law that is not one power): the error grows with it.
-        let birge = if dof > 0 {
-            (chi2 / dof as f64).max(1.0).sqrt()
-        } else {
-            1.0
-        };
-        let ze = ze * birge;
+        // Weights fixed by the prediction, not by the bins' own errors: the
+        // inverse variance of a bin's ln rate is about (modes) x (decays seen)
+        // ~ modes x Gamma_1 (constant within 20 % over the 128^2 Rouse range,
+        // while a 4-replica run's jackknife errors scatter by 40 %). Weights 1/e²
+        // from those errors moved the slope over q/q_th = 0.1 - 0.25 by 0.03
+        // (docs/tethered.md, "Dynamic exponent"). The error is the bins' errors
+        // propagated; chi² (residuals in units of the errors) is reported.
+        let w: Vec<f64> = used
+            .iter()
+            .map(|&b| self.bins.modes[b] as f64 * p.rate[b])
+            .collect();
+        let (zd, ze, chi2, dof) = fixed_weight_line(&pts, &w);
         let pred: Vec<(f64, f64, f64)> = used
             .iter()
             .zip(&pts)
             .map(|(&b, &(x, _, e))| (x, p.rate[b].ln(), e))
             .collect();
-        let zp = weighted_line(&pred).0;
+        let zp = fixed_weight_line(&pred, &w).0;
         let scalar = |v: f64| Data::F64(vec![v]);
         sec.datasets.push(("dynamic_exponent".into(), scalar(zd)));
         sec.datasets
@@ -483,15 +486,10 @@ impl CorrelationSpec {
             .iter()
             .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
         text += &format!(
-            "  dynamic exponent (rate ~ q^z, weighted fit over {} bins with |q| in [{:.4e}, {:.4e}]): z = {zd:.4} +- {ze:.4} (chi^2 = {chi2:.1} for {dof} dof{}); the prediction's rates give z = {zp:.4}; measured/predicted rate {rmin:.3} .. {rmax:.3} (Jensen: <= 1)\n",
+            "  dynamic exponent (rate ~ q^z, fit over {} bins with |q| in [{:.4e}, {:.4e}], weights modes x Gamma_1): z = {zd:.4} +- {ze:.4} (chi^2 = {chi2:.1} for {dof} dof); the prediction's rates give z = {zp:.4} with the same weights; measured/predicted rate {rmin:.3} .. {rmax:.3} (Jensen: <= 1)\n",
             used.len(),
             self.bins.q[used[0]],
             self.bins.q[*used.last().unwrap()],
-            if birge > 1.0 {
-                format!(", error scaled by {birge:.2}")
-            } else {
-                String::new()
-            }
         );
         match &p.scaling {
             Scaling::Height { eta } => {

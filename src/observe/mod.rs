@@ -209,6 +209,36 @@ pub fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize) {
     (b, (sw / d).sqrt(), chi2, pts.len().saturating_sub(2))
 }
 
+/// Least-squares line through (x, y, e) with weights `w` fixed in advance (not
+/// 1/e², which would be drawn from the same data): slope, its error propagated
+/// from the e, chi² of the residuals in units of e, and the degrees of freedom.
+/// With noisy e (a jackknife over few blocks), weights 1/e² favour points whose
+/// error came out small, which biases the slope where the e correlate with the y;
+/// fixed weights keep the slope a linear function of the y.
+pub fn fixed_weight_line(pts: &[(f64, f64, f64)], w: &[f64]) -> (f64, f64, f64, usize) {
+    let sw: f64 = w.iter().sum();
+    let xb = pts.iter().zip(w).map(|(p, w)| w * p.0).sum::<f64>() / sw;
+    let yb = pts.iter().zip(w).map(|(p, w)| w * p.1).sum::<f64>() / sw;
+    let sxx: f64 = pts.iter().zip(w).map(|(p, w)| w * (p.0 - xb).powi(2)).sum();
+    let b = pts
+        .iter()
+        .zip(w)
+        .map(|(p, w)| w * (p.0 - xb) * (p.1 - yb))
+        .sum::<f64>()
+        / sxx;
+    let var: f64 = pts
+        .iter()
+        .zip(w)
+        .map(|(p, w)| (w * (p.0 - xb) / sxx * p.2).powi(2))
+        .sum();
+    let a = yb - b * xb;
+    let chi2 = pts
+        .iter()
+        .map(|&(x, y, e)| ((y - a - b * x) / e).powi(2))
+        .sum();
+    (b, var.sqrt(), chi2, pts.len().saturating_sub(2))
+}
+
 /// Numbers all of one observer's stored blocks may hold (about 128 MiB).
 pub const BLOCK_BUDGET: usize = 16 << 20;
 
