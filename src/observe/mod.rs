@@ -271,7 +271,51 @@ pub fn fit_rate(c: &[f64], dt_lag: f64, window: usize) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::fit_rate;
+    use super::{fit_rate, fixed_weight_line, weighted_line};
+    use crate::noise::Noise;
+
+    /// The fixed-weight line: exact on a line; with weights 1/e² it is the
+    /// weighted line (slope and error); and its propagated error is the spread of
+    /// its slope over noisy data with unequal errors (40 000 draws: the spread's
+    /// own relative error is 0.4 %, so an error 5 % wrong fails, as checked).
+    #[test]
+    fn fixed_weight_line_is_unbiased_with_the_propagated_error() {
+        let xs: Vec<f64> = (0..12).map(|i| 0.1 * i as f64).collect();
+        let es: Vec<f64> = (0..12).map(|i| 0.02 + 0.01 * (i % 4) as f64).collect();
+        let w: Vec<f64> = (0..12).map(|i| 1.0 + i as f64).collect();
+        let exact: Vec<(f64, f64, f64)> = xs
+            .iter()
+            .zip(&es)
+            .map(|(&x, &e)| (x, 0.3 - 2.5 * x, e))
+            .collect();
+        let (b, err, chi2, dof) = fixed_weight_line(&exact, &w);
+        assert!((b + 2.5).abs() < 1e-12 && chi2 < 1e-20 && dof == 10);
+        let inv: Vec<f64> = es.iter().map(|e| 1.0 / (e * e)).collect();
+        let (b1, e1, _, _) = fixed_weight_line(&exact, &inv);
+        let (b2, e2, _, _) = weighted_line(&exact);
+        assert!((b1 - b2).abs() < 1e-12 && (e1 / e2 - 1.0).abs() < 1e-12);
+        let mut noise = Noise::for_replica(3, 0);
+        let n = 40_000;
+        let (mut s1, mut s2) = (0.0, 0.0);
+        for _ in 0..n {
+            let pts: Vec<(f64, f64, f64)> = exact
+                .iter()
+                .map(|&(x, y, e)| (x, y + e * noise.normal(), e))
+                .collect();
+            let b = fixed_weight_line(&pts, &w).0 + 2.5;
+            s1 += b;
+            s2 += b * b;
+        }
+        let (mean, sd) = (
+            s1 / n as f64,
+            (s2 / n as f64 - (s1 / n as f64).powi(2)).sqrt(),
+        );
+        assert!(mean.abs() < 4.0 * err / (n as f64).sqrt(), "bias {mean}");
+        assert!(
+            (sd / err - 1.0).abs() < 4.0 * 0.0036,
+            "spread {sd} vs error {err}"
+        );
+    }
 
     /// A correlation that barely decays over its window (rate * lag = 1.6e-16, a
     /// variance of 1e20: the slowest mode of a sheet with kappa = 1e-12): the
