@@ -462,6 +462,10 @@ impl CorrelationSpec {
             .map(|(&b, &(x, _, e))| (x, p.rate[b].ln(), e))
             .collect();
         let zp = fixed_weight_line(&pred, &w).0;
+        sec.string_attrs.push((
+            "dynamic_exponent_weights".into(),
+            "modes x Gamma_1 (first-cumulant rate) per bin".into(),
+        ));
         let scalar = |v: f64| Data::F64(vec![v]);
         sec.datasets.push(("dynamic_exponent".into(), scalar(zd)));
         sec.datasets
