@@ -448,8 +448,8 @@ impl CorrelationSpec {
         // inverse variance of a bin's ln rate is about (modes) x (decays seen)
         // ~ modes x Gamma_1 (constant within 20 % over the 128^2 Rouse range,
         // while a 4-replica run's jackknife errors scatter by 40 %). Weights 1/e²
-        // from those errors moved the slope over q/q_th = 0.1 - 0.25 by 0.03
-        // (docs/tethered.md, "Dynamic exponent"). The error is the bins' errors
+        // from those errors moved the slope over q/q_th = 0.1 - 0.25 by 0.027
+        // (docs/tethered.md, "The fit's weights"). The error is the bins' errors
         // propagated; chi² (residuals in units of the errors) is reported.
         let w: Vec<f64> = used
             .iter()

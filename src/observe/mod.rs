@@ -187,26 +187,11 @@ pub fn bin_factors(bins: &crate::grid::Binning, factor_of_mode: &dyn Fn(usize) -
         .collect()
 }
 
-/// Weighted least-squares slope of y on x with errors sy:
+/// Weighted least-squares slope of y on x with errors sy, weights 1/sy²:
 /// (slope, its error, chi^2, degrees of freedom).
 pub fn weighted_line(pts: &[(f64, f64, f64)]) -> (f64, f64, f64, usize) {
-    let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for &(x, y, e) in pts {
-        let w = 1.0 / (e * e);
-        sw += w;
-        sx += w * x;
-        sy += w * y;
-        sxx += w * x * x;
-        sxy += w * x * y;
-    }
-    let d = sw * sxx - sx * sx;
-    let b = (sw * sxy - sx * sy) / d;
-    let a = (sxx * sy - sx * sxy) / d;
-    let chi2 = pts
-        .iter()
-        .map(|&(x, y, e)| ((y - a - b * x) / e).powi(2))
-        .sum();
-    (b, (sw / d).sqrt(), chi2, pts.len().saturating_sub(2))
+    let w: Vec<f64> = pts.iter().map(|p| 1.0 / (p.2 * p.2)).collect();
+    fixed_weight_line(pts, &w)
 }
 
 /// Least-squares line through (x, y, e) with weights `w` fixed in advance (not
@@ -274,8 +259,8 @@ mod tests {
     use super::{fit_rate, fixed_weight_line, weighted_line};
     use crate::noise::Noise;
 
-    /// The fixed-weight line: exact on a line; with weights 1/e² it is the
-    /// weighted line (slope and error); and its propagated error is the spread of
+    /// The fixed-weight line: exact on a line; with weights 1/e² (the weighted
+    /// line) its error is the textbook one; and its propagated error is the spread of
     /// its slope over noisy data with unequal errors (40 000 draws: the spread's
     /// own relative error is 0.4 %, so an error 5 % wrong fails, as checked).
     #[test]
@@ -290,10 +275,13 @@ mod tests {
             .collect();
         let (b, err, chi2, dof) = fixed_weight_line(&exact, &w);
         assert!((b + 2.5).abs() < 1e-12 && chi2 < 1e-20 && dof == 10);
+        // Weights 1/e²: the propagated error is the weighted fit's 1/sqrt(sum w (x - x̄)²).
         let inv: Vec<f64> = es.iter().map(|e| 1.0 / (e * e)).collect();
-        let (b1, e1, _, _) = fixed_weight_line(&exact, &inv);
+        let sw: f64 = inv.iter().sum();
+        let xb = xs.iter().zip(&inv).map(|(x, w)| w * x).sum::<f64>() / sw;
+        let sxx: f64 = xs.iter().zip(&inv).map(|(x, w)| w * (x - xb).powi(2)).sum();
         let (b2, e2, _, _) = weighted_line(&exact);
-        assert!((b1 - b2).abs() < 1e-12 && (e1 / e2 - 1.0).abs() < 1e-12);
+        assert!((b2 + 2.5).abs() < 1e-12 && (e2 * sxx.sqrt() - 1.0).abs() < 1e-12);
         let mut noise = Noise::for_replica(3, 0);
         let n = 40_000;
         let (mut s1, mut s2) = (0.0, 0.0);
