@@ -295,17 +295,89 @@ fn prefetch<T>(v: &[T]) {
 /// the same numbers for any finite x. Subnormal d were flushed to zero when the
 /// map was built ([`BlockMap::new`]).
 #[inline(always)]
-fn affine_1x1(x: &mut [Complex64], d: &[f64], b: &[f64], zn: &[f64], zero: bool) {
-    let zn = zn.chunks_exact(2);
+pub(super) fn affine_1x1(x: &mut [Complex64], d: &[f64], b: &[f64], zn: &[f64], zero: bool) {
     if zero {
-        for ((z, &bb), zn) in x.iter_mut().zip(b).zip(zn) {
-            *z = Complex64::new(bb * zn[0], bb * zn[1]);
-        }
+        let xp = as_parts(x);
+        xp.copy_from_slice(&zn[..xp.len()]);
+        scale_pairs(xp, b);
         return;
     }
-    for (((z, &dd), &bb), zn) in x.iter_mut().zip(d).zip(b).zip(zn) {
-        z.re = z.re * dd + bb * zn[0];
-        z.im = z.im * dd + bb * zn[1];
+    // In the stream's layout (re, im of each mode), four modes at a time with
+    // d and b spread as in `scale_pairs`: LLVM would otherwise split x into
+    // real and imaginary vectors and interleave them again, 14 shuffles per
+    // four modes (measured on Zen 3: 1.2 ns per mode, a third of the update).
+    let mut xs = as_parts(x).chunks_exact_mut(8);
+    let mut zs = zn.chunks_exact(8);
+    let mut ds = d.chunks_exact(4);
+    let mut bs = b.chunks_exact(4);
+    for (((x, z), d), b) in (&mut xs).zip(&mut zs).zip(&mut ds).zip(&mut bs) {
+        // The barrier of `scale_pairs`, for the same reason.
+        std::hint::black_box(());
+        let (dd, bb) = (spread4(d), spread4(b));
+        // Copies in registers: x and z as arrays, so that LLVM need not prove
+        // the slices disjoint to vectorise (it emits scalar code otherwise).
+        let (xv, zv): ([f64; 8], [f64; 8]) = (x.try_into().unwrap(), z.try_into().unwrap());
+        let y: [f64; 8] = std::array::from_fn(|i| xv[i] * dd[i] + bb[i] * zv[i]);
+        x.copy_from_slice(&y);
+    }
+    let rest = xs.into_remainder().chunks_exact_mut(2);
+    for (((x, z), &dd), &bb) in rest
+        .zip(zs.remainder().chunks_exact(2))
+        .zip(ds.remainder())
+        .zip(bs.remainder())
+    {
+        x[0] = x[0] * dd + bb * z[0];
+        x[1] = x[1] * dd + bb * z[1];
+    }
+}
+
+/// x <- d x - c1 f + b (z_re + i z_im) for a run of complex modes: the etd1
+/// map with a force f, laid out as [`affine_1x1`] for the same reason, with the
+/// same operations in the same order as the plain formula (so the same bits).
+#[inline(always)]
+pub(super) fn forced_affine_1x1(
+    x: &mut [Complex64],
+    f: &[Complex64],
+    d: &[f64],
+    c1: &[f64],
+    b: &[f64],
+    zn: &[f64],
+) {
+    let fp = {
+        // SAFETY: as in `as_parts`, for a shared borrow.
+        unsafe { std::slice::from_raw_parts(f.as_ptr().cast::<f64>(), 2 * f.len()) }
+    };
+    let mut xs = as_parts(x).chunks_exact_mut(8);
+    let mut fs = fp.chunks_exact(8);
+    let mut zs = zn.chunks_exact(8);
+    let (mut ds, mut cs, mut bs) = (d.chunks_exact(4), c1.chunks_exact(4), b.chunks_exact(4));
+    for ((((x, f), z), (d, c)), b) in (&mut xs)
+        .zip(&mut fs)
+        .zip(&mut zs)
+        .zip((&mut ds).zip(&mut cs))
+        .zip(&mut bs)
+    {
+        std::hint::black_box(());
+        let (dd, cc, bb) = (spread4(d), spread4(c), spread4(b));
+        let xv: [f64; 8] = x.try_into().unwrap();
+        let fv: [f64; 8] = f.try_into().unwrap();
+        let zv: [f64; 8] = z.try_into().unwrap();
+        let y: [f64; 8] = std::array::from_fn(|i| xv[i] * dd[i] - fv[i] * cc[i] + bb[i] * zv[i]);
+        x.copy_from_slice(&y);
+    }
+    let rest = xs.into_remainder().chunks_exact_mut(2);
+    let tails = fs
+        .remainder()
+        .chunks_exact(2)
+        .zip(zs.remainder().chunks_exact(2));
+    let coefs = ds
+        .remainder()
+        .iter()
+        .zip(cs.remainder())
+        .zip(bs.remainder());
+    for ((x, (f, z)), ((&d, &c), &b)) in rest.zip(tails).zip(coefs) {
+        x[0] = x[0] * d - f[0] * c + b * z[0];
+        x[1] = x[1] * d - f[1] * c + b * z[1];
     }
 }
 
@@ -504,8 +576,9 @@ mod tests {
     /// the plain formula leaves it.
     #[test]
     fn fused_1x1_update_matches_the_plain_formula() {
-        // The second size is above MEMORY_BOUND_BYTES: the prefetching path.
-        for n_complex in [1000, 300_000] {
+        // 999: the last run's length is not a multiple of four (the scalar
+        // tail). 300 000 is above MEMORY_BOUND_BYTES: the prefetching path.
+        for n_complex in [999, 1000, 300_000] {
             fused_1x1_case(n_complex);
         }
     }

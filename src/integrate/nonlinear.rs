@@ -428,26 +428,22 @@ impl NonlinearIntegrator {
                         };
                         let (r, zs) = (m..stop, &zn[2 * (m - k)..2 * (stop - k)]);
                         if inside {
-                            for ((((z, &d), &c1), &b), (nv, zn)) in fc[r.clone()]
-                                .iter_mut()
-                                .zip(&c.d[r.clone()])
-                                .zip(&c.c1[r.clone()])
-                                .zip(&c.b[r.clone()])
-                                .zip(nfc[r].iter().zip(zs.chunks_exact(2)))
-                            {
-                                z.re = z.re * d - nv.re * c1 + b * zn[0];
-                                z.im = z.im * d - nv.im * c1 + b * zn[1];
-                            }
+                            super::forced_affine_1x1(
+                                &mut fc[r.clone()],
+                                &nfc[r.clone()],
+                                &c.d[r.clone()],
+                                &c.c1[r.clone()],
+                                &c.b[r],
+                                zs,
+                            );
                         } else {
-                            for (((z, &d), &b), zn) in fc[r.clone()]
-                                .iter_mut()
-                                .zip(&c.d[r.clone()])
-                                .zip(&c.b[r])
-                                .zip(zs.chunks_exact(2))
-                            {
-                                z.re = z.re * d + b * zn[0];
-                                z.im = z.im * d + b * zn[1];
-                            }
+                            super::affine_1x1(
+                                &mut fc[r.clone()],
+                                &c.d[r.clone()],
+                                &c.b[r],
+                                zs,
+                                false,
+                            );
                         }
                         m = stop;
                     }
