@@ -343,12 +343,8 @@ pub(super) fn forced_affine_1x1(
     b: &[f64],
     zn: &[f64],
 ) {
-    let fp = {
-        // SAFETY: as in `as_parts`, for a shared borrow.
-        unsafe { std::slice::from_raw_parts(f.as_ptr().cast::<f64>(), 2 * f.len()) }
-    };
     let mut xs = as_parts(x).chunks_exact_mut(8);
-    let mut fs = fp.chunks_exact(8);
+    let mut fs = parts(f).chunks_exact(8);
     let mut zs = zn.chunks_exact(8);
     let (mut ds, mut cs, mut bs) = (d.chunks_exact(4), c1.chunks_exact(4), b.chunks_exact(4));
     for ((((x, f), z), (d, c)), b) in (&mut xs)
@@ -442,6 +438,12 @@ fn as_parts(x: &mut [Complex64]) -> &mut [f64] {
     // SAFETY: `Complex<f64>` is `repr(C)` with fields `re`, `im`: a slice of n
     // of them is 2n consecutive, aligned f64, borrowed mutably for as long.
     unsafe { std::slice::from_raw_parts_mut(x.as_mut_ptr().cast::<f64>(), 2 * x.len()) }
+}
+
+/// [`as_parts`] for a shared borrow.
+fn parts(x: &[Complex64]) -> &[f64] {
+    // SAFETY: as in `as_parts`, borrowed immutably for as long.
+    unsafe { std::slice::from_raw_parts(x.as_ptr().cast::<f64>(), 2 * x.len()) }
 }
 
 /// Apply x <- D x + B z for every mode of one block (the affine map shared by the
