@@ -31,7 +31,6 @@ use crate::kinetics::{Direction, Kinetics};
 use crate::linalg::Mat;
 use crate::scene::Scene;
 use num_complex::Complex64;
-use realfft::{ComplexToReal, RealFftPlanner, RealToComplex};
 use rustfft::{Fft, FftPlanner};
 use std::f64::consts::PI;
 use std::sync::Arc;
@@ -326,8 +325,6 @@ pub struct TetheredForce {
     /// Runs of packed modes outside the disc (their force is zero), and inside it.
     outside: Arc<[std::ops::Range<usize>]>,
     inside: Arc<[std::ops::Range<usize>]>,
-    row_fwd: Arc<dyn RealToComplex<f64>>,
-    row_inv: Arc<dyn ComplexToReal<f64>>,
     col_fwd: Arc<dyn Fft<f64>>,
     col_inv: Arc<dyn Fft<f64>>,
 }
@@ -393,7 +390,6 @@ impl TetheredForce {
                 }
             })
             .collect();
-        let mut rp = RealFftPlanner::<f64>::new();
         let mut cp = FftPlanner::new();
         TetheredForce {
             n,
@@ -407,8 +403,6 @@ impl TetheredForce {
             blocks: blocks.into(),
             outside: runs(ms.len(), |m| !in_disc(m)).into(),
             inside: runs(ms.len(), in_disc).into(),
-            row_fwd: rp.plan_fft_forward(n),
-            row_inv: rp.plan_fft_inverse(n),
             col_fwd: cp.plan_fft_forward(n),
             col_inv: cp.plan_fft_inverse(n),
         }
@@ -444,24 +438,26 @@ impl NonlinearForce for TetheredForce {
             .col_fwd
             .get_inplace_scratch_len()
             .max(self.col_inv.get_inplace_scratch_len());
-        let rscratch = self
-            .row_fwd
-            .get_scratch_len()
-            .max(self.row_inv.get_scratch_len());
         Box::new(TetheredWork {
             f: self.clone(),
             t: RowFfts {
-                fwd: self.row_fwd.clone(),
-                inv: self.row_inv.clone(),
+                fwd: self.col_fwd.clone(),
+                inv: self.col_inv.clone(),
                 norm: 1.0 / self.area,
                 cell: self.cell,
-                row_c: vec![z; (n / 2 + 1).max(self.blocks.len() * BLOCK)],
-                rscratch: vec![z; rscratch],
+                buf: vec![z; n],
+                spec: vec![z; n],
+                scratch: vec![
+                    z;
+                    self.col_fwd
+                        .get_outofplace_scratch_len()
+                        .max(self.col_inv.get_outofplace_scratch_len())
+                ],
             },
             mid: std::array::from_fn(|_| vec![z; self.blocks.len() * BLOCK * n]),
             grad: std::array::from_fn(|_| vec![0.0; n * n]),
             col: std::array::from_fn(|_| vec![z; BLOCK * n]),
-            rows: std::array::from_fn(|_| vec![0.0; n]),
+            rows: std::array::from_fn(|_| vec![0.0; 2 * n]),
             scratch: vec![z; scratch],
             terms: vec![0.0; self.disc],
         })
@@ -514,66 +510,94 @@ struct TetheredWork {
     terms: Vec<f64>,
 }
 
-/// The real row transforms with their buffers.
+/// The real row transforms, two rows per complex transform of length n
+/// (rows i and i + 1 as a + i b). A real transform of one row is a complex one
+/// of n/2 plus a scalar twiddle pass (realfft), and that pass took about as
+/// long as the transform; a pair needs only sums and differences of Z(k) and
+/// Z(n - k), and only for the `cols` columns that meet the disc.
 struct RowFfts {
-    fwd: Arc<dyn RealToComplex<f64>>,
-    inv: Arc<dyn ComplexToReal<f64>>,
+    fwd: Arc<dyn Fft<f64>>,
+    inv: Arc<dyn Fft<f64>>,
     /// 1/A (inverse) and the cell area a^2 (forward).
     norm: f64,
     cell: f64,
-    row_c: Vec<Complex64>,
-    rscratch: Vec<Complex64>,
+    /// One complex row of n on the way into a transform (destroyed by it), and its result.
+    buf: Vec<Complex64>,
+    spec: Vec<Complex64>,
+    scratch: Vec<Complex64>,
+}
+
+/// Offset of (kx, row i) in a tiled half-plane spectrum.
+#[inline]
+fn tiled(kx: usize, i: usize, n: usize) -> usize {
+    (kx / BLOCK) * BLOCK * n + i * BLOCK + kx % BLOCK
 }
 
 impl RowFfts {
-    /// out <- (1/A) sum_kx mid(kx, i) e^{ikx x} for row i of the tiled `mid`
-    /// (the real inverse transform of a Hermitian half row, zero beyond the
-    /// `cols` disc columns).
-    fn inverse(&mut self, mid: &[Complex64], i: usize, cols: usize, out: &mut [f64]) {
-        let n = out.len();
-        let h = n / 2;
-        // Whole tile rows, 4 values each (the tiles' columns beyond `cols`
-        // are never written, so zero; `row_c` is long enough for all tiles):
-        // a variable-length copy of the last tile made the compiler call
-        // memcpy for every tile.
-        for (tile, row) in mid
-            .chunks_exact(BLOCK * n)
-            .zip(self.row_c.chunks_exact_mut(BLOCK))
-        {
-            let row: &mut [Complex64; BLOCK] = row.try_into().expect("BLOCK wide");
-            let src: &[Complex64; BLOCK] = tile[i * BLOCK..(i + 1) * BLOCK]
+    /// out[..n] <- (1/A) sum_kx mid(kx, i) e^{ikx x} and out[n..2n] the same
+    /// for row i + 1: the real inverse transforms of two Hermitian half rows
+    /// of the tiled `mid`, zero beyond the `cols` disc columns (the imaginary
+    /// part at kx = 0 is dropped, as a real transform does).
+    fn inverse2(&mut self, mid: &[Complex64], i: usize, cols: usize, out: &mut [f64]) {
+        let n = self.buf.len();
+        let (norm, z) = (self.norm, &mut self.buf[..]);
+        z[cols..=n - cols].fill(Complex64::new(0.0, 0.0));
+        // Tile by tile: rows i and i + 1 of a tile are BLOCK values each, side by side.
+        for (t, tile) in mid.chunks_exact(BLOCK * n).enumerate() {
+            let k0 = t * BLOCK;
+            if k0 >= cols {
+                break;
+            }
+            let pair: &[Complex64; 2 * BLOCK] = tile[i * BLOCK..(i + 2) * BLOCK]
                 .try_into()
-                .expect("BLOCK wide");
-            row[0] = src[0];
-            row[1] = src[1];
-            row[2] = src[2];
-            row[3] = src[3];
+                .expect("two rows of a tile");
+            for c in 0..BLOCK.min(cols - k0) {
+                let (a, b) = (pair[c], pair[BLOCK + c]);
+                let k = k0 + c;
+                if k == 0 {
+                    z[0] = Complex64::new(a.re, b.re) * norm;
+                    continue;
+                }
+                // Z(k) = A(k) + i B(k), Z(n - k) = conj A(k) + i conj B(k).
+                z[k] = Complex64::new(a.re - b.im, a.im + b.re) * norm;
+                z[n - k] = Complex64::new(a.re + b.im, b.re - a.im) * norm;
+            }
         }
-        let row_c = &mut self.row_c[..h + 1];
-        row_c[cols..].fill(Complex64::new(0.0, 0.0));
-        row_c[0].im = 0.0;
-        row_c[h].im = 0.0;
-        self.inv
-            .process_with_scratch(row_c, out, &mut self.rscratch)
-            .expect("buffer lengths fixed at construction");
-        let norm = self.norm;
-        out.iter_mut().for_each(|v| *v *= norm);
+        let spec = &mut self.spec[..];
+        self.inv.process_outofplace_with_scratch(z, spec, &mut self.scratch);
+        let (o0, o1) = out.split_at_mut(n);
+        for ((a, b), v) in o0.iter_mut().zip(o1.iter_mut()).zip(spec.iter()) {
+            *a = v.re;
+            *b = v.im;
+        }
     }
 
-    /// mid(kx, i) <- a^2 sum_x inp e^{-ikx x} for kx < cols, row i of the
-    /// tiled `mid` (`inp` is destroyed).
-    fn forward(&mut self, inp: &mut [f64], mid: &mut [Complex64], i: usize, cols: usize) {
-        let n = inp.len();
-        self.fwd
-            .process_with_scratch(inp, &mut self.row_c[..n / 2 + 1], &mut self.rscratch)
-            .expect("buffer lengths fixed at construction");
-        let cell = self.cell;
-        for (tile, row) in mid
-            .chunks_exact_mut(BLOCK * n)
-            .zip(self.row_c[..cols].chunks(BLOCK))
-        {
-            for (o, v) in tile[i * BLOCK..].iter_mut().zip(row) {
-                *o = *v * cell;
+    /// mid(kx, i) <- a^2 sum_x inp[x] e^{-ikx x} and mid(kx, i + 1) the same
+    /// for inp[n + x], for kx < cols, in the tiled `mid`.
+    fn forward2(&mut self, inp: &[f64], mid: &mut [Complex64], i: usize, cols: usize) {
+        let n = self.buf.len();
+        let z = &mut self.buf[..];
+        let (r0, r1) = inp.split_at(n);
+        for ((v, a), b) in z.iter_mut().zip(r0).zip(r1) {
+            *v = Complex64::new(*a, *b);
+        }
+        let spec = &mut self.spec[..];
+        self.fwd.process_outofplace_with_scratch(z, spec, &mut self.scratch);
+        let (z, half) = (&self.spec[..], 0.5 * self.cell);
+        for (t, tile) in mid.chunks_exact_mut(BLOCK * n).enumerate() {
+            let k0 = t * BLOCK;
+            if k0 >= cols {
+                break;
+            }
+            let pair: &mut [Complex64; 2 * BLOCK] = (&mut tile[i * BLOCK..(i + 2) * BLOCK])
+                .try_into()
+                .expect("two rows of a tile");
+            for c in 0..BLOCK.min(cols - k0) {
+                let k = k0 + c;
+                let (p, m) = (z[k], z[(n - k) % n]);
+                // A(k) = (Z(k) + conj Z(n - k)) / 2, B(k) = (Z(k) - conj Z(n - k)) / 2i.
+                pair[c] = Complex64::new(p.re + m.re, p.im - m.im) * half;
+                pair[BLOCK + c] = Complex64::new(p.im + m.im, m.re - p.re) * half;
             }
         }
     }
@@ -689,11 +713,12 @@ impl ForceWork for TetheredWork {
                 scatter(&mut mid[g], c, b, n);
             }
         }
-        // Row pass, then A_ij = d_i h d_j h / 2 row by row -> row pass of 3 forward FFTs.
-        for i in 0..n {
-            let rr = i * n..(i + 1) * n;
+        // Row pass, then A_ij = d_i h d_j h / 2 two rows at a time -> row
+        // pass of 3 forward FFTs.
+        for i in (0..n).step_by(2) {
+            let rr = i * n..(i + 2) * n;
             for g in 0..2 {
-                t.inverse(&mid[g], i, cols, &mut grad[g][rr.clone()]);
+                t.inverse2(&mid[g], i, cols, &mut grad[g][rr.clone()]);
             }
             let [axx, ayy, axy] = &mut *rows;
             for ((((gx, gy), a), b), c) in grad[0][rr.clone()]
@@ -708,7 +733,7 @@ impl ForceWork for TetheredWork {
                 *c = 0.5 * gx * gy;
             }
             for a in 0..3 {
-                t.forward(&mut rows[a], &mut mid[2 + a], i, cols);
+                t.forward2(&rows[a], &mut mid[2 + a], i, cols);
             }
         }
         // 2. Column pass: the disc modes of A are S_ij; per disc mode the linear
@@ -783,12 +808,12 @@ impl ForceWork for TetheredWork {
                 scatter(&mut mid[2 + a], c, b, n);
             }
         }
-        // 3. Row pass: the stress in real space, V_j = sigma_ij d_i h row by row,
-        //    its row forward transforms (3 inverse, 2 forward in all).
-        for i in 0..n {
-            let rr = i * n..(i + 1) * n;
+        // 3. Row pass: the stress in real space, V_j = sigma_ij d_i h two rows
+        //    at a time, its row forward transforms (3 inverse, 2 forward in all).
+        for i in (0..n).step_by(2) {
+            let rr = i * n..(i + 2) * n;
             for a in 0..3 {
-                t.inverse(&mid[2 + a], i, cols, &mut rows[a]);
+                t.inverse2(&mid[2 + a], i, cols, &mut rows[a]);
             }
             let [sxx, syy, sxy] = &*rows;
             let [hx, hy] = &mut *grad;
@@ -805,7 +830,7 @@ impl ForceWork for TetheredWork {
                 *gy = vy;
             }
             for g in 0..2 {
-                t.forward(&mut grad[g][rr.clone()], &mut mid[g], i, cols);
+                t.forward2(&grad[g][rr.clone()], &mut mid[g], i, cols);
             }
         }
         // 4. Column pass of V; F_h = -i q_j V_j on the disc.
@@ -850,6 +875,67 @@ mod tests {
             }
         }
         x
+    }
+
+    /// The two-rows-per-transform passes give the real transforms of each row
+    /// (realfft, one row at a time) to rounding, on every disc column.
+    #[test]
+    fn row_pair_transforms_are_the_real_row_transforms() {
+        use realfft::RealFftPlanner;
+        for n in [4usize, 6, 12, 64] {
+            let cols = n / 3 + 1;
+            let mut cp = FftPlanner::new();
+            let (fwd, inv) = (cp.plan_fft_forward(n), cp.plan_fft_inverse(n));
+            let scratch = fwd
+                .get_outofplace_scratch_len()
+                .max(inv.get_outofplace_scratch_len());
+            let z = Complex64::new(0.0, 0.0);
+            let (norm, cell) = (0.37, 1.9);
+            let mut t = RowFfts {
+                fwd,
+                inv,
+                norm,
+                cell,
+                buf: vec![z; n],
+                spec: vec![z; n],
+                scratch: vec![z; scratch],
+            };
+            let tiles = cols.div_ceil(BLOCK);
+            let mut noise = crate::noise::Noise::for_replica(11, n as u64);
+            let mut mid = vec![z; tiles * BLOCK * n];
+            for i in 0..n {
+                for k in 0..cols {
+                    mid[tiled(k, i, n)] = Complex64::new(noise.normal(), noise.normal());
+                }
+            }
+            let mut rp = RealFftPlanner::<f64>::new();
+            let (rf, ri) = (rp.plan_fft_forward(n), rp.plan_fft_inverse(n));
+            let mut out = vec![0.0; 2 * n];
+            let mut back = vec![z; tiles * BLOCK * n];
+            for i in (0..n).step_by(2) {
+                t.inverse2(&mid, i, cols, &mut out);
+                t.forward2(&out, &mut back, i, cols);
+                for r in 0..2 {
+                    let mut half = vec![z; n / 2 + 1];
+                    for k in 0..cols {
+                        half[k] = mid[tiled(k, i + r, n)];
+                    }
+                    half[0].im = 0.0;
+                    let mut real = vec![0.0; n];
+                    ri.process(&mut half, &mut real).unwrap();
+                    let row = &out[r * n..(r + 1) * n];
+                    for (a, b) in row.iter().zip(&real) {
+                        assert!((a - norm * b).abs() < 1e-13 * n as f64, "n {n} row {} inverse", i + r);
+                    }
+                    let mut spec = vec![z; n / 2 + 1];
+                    rf.process(&mut real.clone(), &mut spec).unwrap();
+                    for k in 0..cols {
+                        let (a, b) = (back[tiled(k, i + r, n)], spec[k] * (cell * norm));
+                        assert!((a - b).norm() < 1e-13 * n as f64, "n {n} row {} kx {k} forward", i + r);
+                    }
+                }
+            }
+        }
     }
 
     /// dV = sum (2/A) Re(N conj(dx)) over complex packed modes (+ (1/A) N dx for
