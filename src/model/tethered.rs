@@ -468,7 +468,7 @@ impl NonlinearForce for TetheredForce {
     }
     fn describe(&self) -> Vec<String> {
         vec![format!(
-            "nonlinear force{} pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 real 2D FFTs of {n}x{n} per force evaluation (column passes only over the {} columns kx that meet the disc)",
+            "nonlinear force{} pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 real 2D FFTs of {n}x{n} per force evaluation (column passes only over the {} columns kx that meet the disc; row passes two real rows per complex transform)",
             if self.young.is_some() {
                 " (h only: stress Y P^T(k) Phi_k of the transverse strain Phi = P^T A)"
             } else {
@@ -483,12 +483,13 @@ impl NonlinearForce for TetheredForce {
 
 /// Per-replica buffers of the force. The 2D transforms are split into column
 /// passes (complex, over ky, only the `cols` columns kx that meet the disc, in
-/// blocks of [`BLOCK`] columns) and row passes (real, over x), and every
+/// blocks of [`BLOCK`] columns) and row passes (real, over x, two rows per
+/// complex transform: [`RowFfts`]), and every
 /// per-mode or per-point step is done inside a pass while its columns or row
 /// are in cache: the disc modes are gathered into and read out of the block's
-/// column buffers, the real-space products are taken row by row. Each number
-/// is the one a plain transform of the zero-padded half-plane spectrum would
-/// give (same plans, same inputs).
+/// column buffers, the real-space products are taken two rows at a time. Each
+/// number is that of a plain transform of the zero-padded half-plane spectrum
+/// to rounding (unit test `row_pair_transforms_are_the_real_row_transforms`).
 struct TetheredWork {
     f: TetheredForce,
     t: RowFfts,
@@ -527,12 +528,6 @@ struct RowFfts {
     scratch: Vec<Complex64>,
 }
 
-/// Offset of (kx, row i) in a tiled half-plane spectrum.
-#[inline]
-fn tiled(kx: usize, i: usize, n: usize) -> usize {
-    (kx / BLOCK) * BLOCK * n + i * BLOCK + kx % BLOCK
-}
-
 impl RowFfts {
     /// out[..n] <- (1/A) sum_kx mid(kx, i) e^{ikx x} and out[n..2n] the same
     /// for row i + 1: the real inverse transforms of two Hermitian half rows
@@ -564,7 +559,8 @@ impl RowFfts {
             }
         }
         let spec = &mut self.spec[..];
-        self.inv.process_outofplace_with_scratch(z, spec, &mut self.scratch);
+        self.inv
+            .process_outofplace_with_scratch(z, spec, &mut self.scratch);
         let (o0, o1) = out.split_at_mut(n);
         for ((a, b), v) in o0.iter_mut().zip(o1.iter_mut()).zip(spec.iter()) {
             *a = v.re;
@@ -582,7 +578,8 @@ impl RowFfts {
             *v = Complex64::new(*a, *b);
         }
         let spec = &mut self.spec[..];
-        self.fwd.process_outofplace_with_scratch(z, spec, &mut self.scratch);
+        self.fwd
+            .process_outofplace_with_scratch(z, spec, &mut self.scratch);
         let (z, half) = (&self.spec[..], 0.5 * self.cell);
         for (t, tile) in mid.chunks_exact_mut(BLOCK * n).enumerate() {
             let k0 = t * BLOCK;
@@ -882,6 +879,9 @@ mod tests {
     #[test]
     fn row_pair_transforms_are_the_real_row_transforms() {
         use realfft::RealFftPlanner;
+        // Offset of (kx, row i) in a tiled half-plane spectrum.
+        let tiled =
+            |kx: usize, i: usize, n: usize| (kx / BLOCK) * BLOCK * n + i * BLOCK + kx % BLOCK;
         for n in [4usize, 6, 12, 64] {
             let cols = n / 3 + 1;
             let mut cp = FftPlanner::new();
@@ -925,13 +925,21 @@ mod tests {
                     ri.process(&mut half, &mut real).unwrap();
                     let row = &out[r * n..(r + 1) * n];
                     for (a, b) in row.iter().zip(&real) {
-                        assert!((a - norm * b).abs() < 1e-13 * n as f64, "n {n} row {} inverse", i + r);
+                        assert!(
+                            (a - norm * b).abs() < 1e-13 * n as f64,
+                            "n {n} row {} inverse",
+                            i + r
+                        );
                     }
                     let mut spec = vec![z; n / 2 + 1];
                     rf.process(&mut real.clone(), &mut spec).unwrap();
                     for k in 0..cols {
                         let (a, b) = (back[tiled(k, i + r, n)], spec[k] * (cell * norm));
-                        assert!((a - b).norm() < 1e-13 * n as f64, "n {n} row {} kx {k} forward", i + r);
+                        assert!(
+                            (a - b).norm() < 1e-13 * n as f64,
+                            "n {n} row {} kx {k} forward",
+                            i + r
+                        );
                     }
                 }
             }
