@@ -546,13 +546,12 @@ impl RowFfts {
             let pair: &[Complex64; 2 * BLOCK] = tile[i * BLOCK..(i + 2) * BLOCK]
                 .try_into()
                 .expect("two rows of a tile");
-            for c in 0..BLOCK.min(cols - k0) {
+            if k0 == 0 {
+                z[0] = Complex64::new(pair[0].re, pair[BLOCK].re) * norm;
+            }
+            for c in usize::from(k0 == 0)..BLOCK.min(cols - k0) {
                 let (a, b) = (pair[c], pair[BLOCK + c]);
                 let k = k0 + c;
-                if k == 0 {
-                    z[0] = Complex64::new(a.re, b.re) * norm;
-                    continue;
-                }
                 // Z(k) = A(k) + i B(k), Z(n - k) = conj A(k) + i conj B(k).
                 z[k] = Complex64::new(a.re - b.im, a.im + b.re) * norm;
                 z[n - k] = Complex64::new(a.re + b.im, b.re - a.im) * norm;
@@ -589,9 +588,14 @@ impl RowFfts {
             let pair: &mut [Complex64; 2 * BLOCK] = (&mut tile[i * BLOCK..(i + 2) * BLOCK])
                 .try_into()
                 .expect("two rows of a tile");
-            for c in 0..BLOCK.min(cols - k0) {
+            if k0 == 0 {
+                // Z(0) alone: its own partner.
+                pair[0] = Complex64::new(z[0].re, 0.0) * self.cell;
+                pair[BLOCK] = Complex64::new(z[0].im, 0.0) * self.cell;
+            }
+            for c in usize::from(k0 == 0)..BLOCK.min(cols - k0) {
                 let k = k0 + c;
-                let (p, m) = (z[k], z[(n - k) % n]);
+                let (p, m) = (z[k], z[n - k]);
                 // A(k) = (Z(k) + conj Z(n - k)) / 2, B(k) = (Z(k) - conj Z(n - k)) / 2i.
                 pair[c] = Complex64::new(p.re + m.re, p.im - m.im) * half;
                 pair[BLOCK + c] = Complex64::new(p.im + m.im, m.re - p.re) * half;
