@@ -953,15 +953,19 @@ impl Plan {
 
     /// Estimated CPU seconds of one replica of a nonlinear scene: per force
     /// evaluation 1.2x its 10 FFTs, per step another 0.25x for the map and the
-    /// normals (README, "Time per step vs its FFTs"); 10 FFTs of 256^2 took
-    /// ~4.5e-3 s here, scaled as n^2 log n. A lower estimate: the etd2 runs of
-    /// configs/tethered-sampler-64-*.toml took 1.1x it, the hmc one 2.5x; the
-    /// host's FFT speed itself varied ~2x with its load (10 FFTs of 64^2:
-    /// 2.0e-4 and 3.75e-4 s on one day), and an hmc evaluation costs what a
-    /// bench evaluation does (7 per trajectory of 5 steps, counted by callgrind).
+    /// normals (README, "Time per step vs its FFTs"); one evaluation of 128^2
+    /// took 0.38 - 0.40 ms on the Zen 3 host of 2026-12-22 (`cargo bench --bench
+    /// tethered -- fft`), scaled as n^2 log n. The observers are not counted.
+    /// Against runs on that host, one thread: configs/tethered-anomalous.toml
+    /// (hmc) 1.15x the estimate, the 128^2 Rouse rates 0.8 - 0.9x, the 64^2 Zimm
+    /// phonon rates 2.2x, tethered-harmonic 1.9x, tethered-zimm-dynamics 2.1x
+    /// and tethered-rouse-dynamics (S(k,t) at every step) 3.6x. (Until then the
+    /// constant was 10 FFTs of 256^2 in 4.5 ms, from a loaded Intel host, and
+    /// the estimate 2 - 2.5x too high for the hmc and Rouse-rate runs.)
     fn nonlinear_seconds_per_replica(&self, evals: u64) -> f64 {
         let n = self.scene.box_.n as f64;
-        let ten_ffts = 4.5e-3 * n * n * n.log2() / (256.0 * 256.0 * 8.0);
+        // One evaluation (10 FFTs) at 128x128 on a Zen 3 host (2026-12-22).
+        let ten_ffts = 0.40e-3 * n * n * n.log2() / (128.0 * 128.0 * 7.0);
         let run = &self.scene.run;
         let steps = (run.steps + run.equilibration) as f64;
         let presample = (run.presample * (run.presample_steps + 1)) as f64;
@@ -1129,7 +1133,7 @@ impl Plan {
                 updates / 1e8 / threads as f64
             ),
             Some(k) => format!(
-                "at least about {:.1} s on {threads} threads: {k} force evaluation(s) per step of 10 FFTs each, taken as 4.5 ms for 256x256 (measured on the development machine) scaled as n^2 log n; measured runs took 1 - 2.5x that",
+                "about {:.1} s on {threads} threads for the force alone: {k} force evaluation(s) per step of 10 FFTs each, one taken as 0.40 ms at 128x128 (a Zen 3 host) scaled as n^2 log n; observers not counted: measured runs took 0.8 - 3.6x that, the most with S(k,t) at every step",
                 self.nonlinear_seconds_per_replica(k) * run.replicas as f64
                     / threads.min(run.replicas as usize).max(1) as f64
             ),
