@@ -10,6 +10,7 @@ pub mod first_cumulant;
 pub mod flicker;
 pub mod modes;
 pub mod msd;
+pub mod phase;
 pub mod response;
 pub mod sampler;
 pub mod scattering;

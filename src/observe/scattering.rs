@@ -405,10 +405,7 @@ impl Accumulator for ScatteringAcc<'_> {
             }
         }
         for (ik, &k) in spec.k.iter().enumerate() {
-            for (p, &h) in self.now[ik].iter_mut().zip(&self.h) {
-                let (s, c) = (k * h).sin_cos();
-                *p = Complex64::new(c, s);
-            }
+            super::phase::phases(k, &self.h, &mut self.now[ik]);
         }
         let l = self.window.lag();
         if l == 0 {
