@@ -22,31 +22,21 @@ const LIMIT: f64 = 8.0e5;
 /// lands in the low bits of the sum.
 const ROUND: f64 = 6_755_399_441_055_744.0;
 
-/// Taylor coefficients (-1)^m / (2m+1)! and (-1)^m / (2m)!, m = 1 ...
-const SIN: [f64; 8] = {
-    let mut c = [0.0; 8];
+/// Taylor coefficients (-1)^m / (2m + p)!, m = 1 ... N (p = 1: sine, p = 0: cosine).
+const fn taylor<const N: usize>(p: usize) -> [f64; N] {
+    let mut c = [0.0; N];
     let mut f = 1.0;
     let mut m = 0;
-    while m < 8 {
-        let a = (2 * m + 2) as f64;
+    while m < N {
+        let a = (2 * m + 1 + p) as f64;
         f /= -(a * (a + 1.0));
         c[m] = f;
         m += 1;
     }
     c
-};
-const COS: [f64; 9] = {
-    let mut c = [0.0; 9];
-    let mut f = 1.0;
-    let mut m = 0;
-    while m < 9 {
-        let a = (2 * m + 1) as f64;
-        f /= -(a * (a + 1.0));
-        c[m] = f;
-        m += 1;
-    }
-    c
-};
+}
+const SIN: [f64; 8] = taylor(1);
+const COS: [f64; 9] = taylor(0);
 
 /// (sin x, cos x) for |x| <= LIMIT.
 #[inline(always)]
