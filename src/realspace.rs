@@ -1,89 +1,103 @@
-//! Packed Fourier modes -> real-space field on the n x n grid, through reusable
-//! FFT plans (rustfft along q_y, realfft's complex-to-real along q_x). Only built
-//! when an observer or a force needs real space.
+//! Packed Fourier modes -> real-space field on the n x n grid, through one
+//! reusable complex FFT plan (along q_y, then along q_x two real rows per
+//! transform). Only built when an observer needs real space.
 
 use crate::grid::ModeSet;
 use num_complex::Complex64;
-use realfft::{ComplexToReal, RealFftPlanner};
 use rustfft::{Fft, FftPlanner};
 use std::sync::Arc;
 
-/// Plans shared by all replicas.
+/// Plans shared by all replicas: one complex inverse transform of n, used along
+/// q_y (columns) and, two real rows at a time, along q_x.
 #[derive(Clone)]
 pub struct Plans {
     n: usize,
-    col: Arc<dyn Fft<f64>>,
-    row: Arc<dyn ComplexToReal<f64>>,
+    fft: Arc<dyn Fft<f64>>,
 }
 
 impl Plans {
     pub fn new(n: usize) -> Self {
-        let col = FftPlanner::new().plan_fft_inverse(n);
-        let row = RealFftPlanner::<f64>::new().plan_fft_inverse(n);
-        Plans { n, col, row }
+        let fft = FftPlanner::new().plan_fft_inverse(n);
+        Plans { n, fft }
     }
 }
 
 /// Per-replica buffers: no allocation per transform.
 pub struct ToReal {
     plans: Plans,
-    /// Column-major half plane: column j (q_x index) is `cols[j*n..(j+1)*n]`.
+    /// Column-major half plane: column j (q_x index) is `cols[j*s..j*s + n]`,
+    /// s = `stride`.
     cols: Vec<Complex64>,
-    row_in: Vec<Complex64>,
-    row_out: Vec<f64>,
-    scratch_col: Vec<Complex64>,
-    scratch_row: Vec<Complex64>,
+    /// n + 4: one cache line more than a column, so that the same row of
+    /// consecutive columns does not fall in one L1 set (a stride of 4 KiB at
+    /// n = 256 did, and the scatter and the gather missed L1 at every access).
+    stride: usize,
+    /// Rows i and i + 1 as one complex row z = a + i b.
+    pair: Vec<Complex64>,
+    scratch: Vec<Complex64>,
 }
 
 impl ToReal {
     pub fn new(plans: &Plans) -> Self {
         let n = plans.n;
         let h = n / 2;
+        let stride = n + 4;
         ToReal {
-            cols: vec![Complex64::new(0.0, 0.0); n * (h + 1)],
-            row_in: vec![Complex64::new(0.0, 0.0); h + 1],
-            row_out: vec![0.0; n],
-            scratch_col: vec![Complex64::new(0.0, 0.0); plans.col.get_inplace_scratch_len()],
-            scratch_row: vec![Complex64::new(0.0, 0.0); plans.row.get_scratch_len()],
+            cols: vec![Complex64::new(0.0, 0.0); stride * (h + 1)],
+            stride,
+            pair: vec![Complex64::new(0.0, 0.0); n],
+            scratch: vec![Complex64::new(0.0, 0.0); plans.fft.get_inplace_scratch_len()],
             plans: plans.clone(),
         }
     }
 
     /// h(x) = (1/A) sum_q h_q e^{i q.x} at the grid points, row-major `[y][x]` into `out`.
+    ///
+    /// The row passes take rows i and i + 1 together: with A, B their Hermitian
+    /// half spectra, Z(k) = A(k) + i B(k) and Z(n - k) = conj A(k) + i conj B(k)
+    /// transform to a + i b in one complex transform of n, which needs no
+    /// twiddle pass (a real transform of n spends as long on its own as on its
+    /// complex transform of n/2).
     pub fn transform(&mut self, ms: &ModeSet, packed: &[Complex64], out: &mut [f64]) {
-        let n = self.plans.n;
+        let (n, st) = (self.plans.n, self.stride);
         let h = n / 2;
         debug_assert_eq!(out.len(), n * n);
-        self.cols
-            .iter_mut()
-            .for_each(|c| *c = Complex64::new(0.0, 0.0));
+        // The mode set holds every q != 0 of the half plane, and the loop below
+        // also writes the conjugate partners in columns 0 and n/2: every entry
+        // but q = 0 is written, so only that one is cleared.
+        debug_assert_eq!(ms.len() + 2 * (h - 1), n * (h + 1) - 1);
+        self.cols[0] = Complex64::new(0.0, 0.0);
         for (&(i, j), &z) in ms.rfft_index.iter().zip(packed) {
-            self.cols[j * n + i] = z;
+            self.cols[j * st + i] = z;
             // Columns q_x = 0 and Nyquist hold q_y and -q_y: fill the conjugate partner.
             if (j == 0 || j == h) && i != 0 && i != h {
-                self.cols[j * n + (n - i)] = z.conj();
+                self.cols[j * st + (n - i)] = z.conj();
             }
         }
         for j in 0..=h {
             self.plans
-                .col
-                .process_with_scratch(&mut self.cols[j * n..(j + 1) * n], &mut self.scratch_col);
+                .fft
+                .process_with_scratch(&mut self.cols[j * st..j * st + n], &mut self.scratch);
         }
         let norm = 1.0 / ms.area;
-        for i in 0..n {
-            for j in 0..=h {
-                self.row_in[j] = self.cols[j * n + i];
+        for (i, rows) in (0..n).step_by(2).zip(out.chunks_exact_mut(2 * n)) {
+            let z = &mut self.pair[..];
+            // Columns 0 and n/2 of a real row are real: their imaginary parts are
+            // rounding residue, dropped as a real transform would.
+            for k in [0, h] {
+                let (a, b) = (self.cols[k * st + i], self.cols[k * st + i + 1]);
+                z[k] = Complex64::new(a.re * norm, b.re * norm);
             }
-            // Hermitian columns transform to real values; remove the rounding residue
-            // that realfft's inverse would reject.
-            self.row_in[0].im = 0.0;
-            self.row_in[h].im = 0.0;
-            self.plans
-                .row
-                .process_with_scratch(&mut self.row_in, &mut self.row_out, &mut self.scratch_row)
-                .expect("buffer lengths fixed at construction");
-            for (o, v) in out[i * n..(i + 1) * n].iter_mut().zip(&self.row_out) {
-                *o = v * norm;
+            for k in 1..h {
+                let (a, b) = (self.cols[k * st + i], self.cols[k * st + i + 1]);
+                z[k] = Complex64::new(a.re - b.im, a.im + b.re) * norm;
+                z[n - k] = Complex64::new(a.re + b.im, b.re - a.im) * norm;
+            }
+            self.plans.fft.process_with_scratch(z, &mut self.scratch);
+            let (ra, rb) = rows.split_at_mut(n);
+            for ((oa, ob), v) in ra.iter_mut().zip(rb.iter_mut()).zip(z.iter()) {
+                *oa = v.re;
+                *ob = v.im;
             }
         }
     }
@@ -116,6 +130,47 @@ mod tests {
                     "{} vs {want}",
                     out[iy * n + ix]
                 );
+            }
+        }
+    }
+
+    /// Every mode at once, against the direct sum over q and -q: catches a
+    /// wrong sign or a swapped row in the two-rows-per-transform separation,
+    /// and the Nyquist rows and columns.
+    #[test]
+    fn random_field_is_the_direct_sum() {
+        for (n, l) in [(8usize, 4.0), (6, 3.0), (4, 2.5)] {
+            let ms = ModeSet::new(n, l);
+            let packed: Vec<Complex64> = (0..ms.len())
+                .map(|m| {
+                    let (s, c) = (1.7 * m as f64 + 0.3).sin_cos();
+                    Complex64::new(s, if ms.is_real(m) { 0.0 } else { c })
+                })
+                .collect();
+            let mut t = ToReal::new(&Plans::new(n));
+            let mut out = vec![0.0; n * n];
+            t.transform(&ms, &packed, &mut out);
+            let a = l / n as f64;
+            let dq = 2.0 * std::f64::consts::PI / l;
+            for iy in 0..n {
+                for ix in 0..n {
+                    let (x, y) = (ix as f64 * a, iy as f64 * a);
+                    let want: f64 = (0..ms.len())
+                        .map(|m| {
+                            let (kx, ky) = ms.k[m];
+                            let ph = dq * (kx as f64 * x + ky as f64 * y);
+                            let e = (packed[m] * Complex64::from_polar(1.0, ph)).re;
+                            // q and -q both, unless the mode is its own conjugate.
+                            if ms.is_real(m) { e } else { 2.0 * e }
+                        })
+                        .sum::<f64>()
+                        / ms.area;
+                    let got = out[iy * n + ix];
+                    assert!(
+                        (got - want).abs() < 1e-12,
+                        "n {n} ({ix}, {iy}): {got} vs {want}"
+                    );
+                }
             }
         }
     }
