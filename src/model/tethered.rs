@@ -499,12 +499,15 @@ struct TetheredWork {
     /// one contiguous tile: 0, 1 the height gradient, later V; 2..5 A_xx, A_yy,
     /// A_xy, later the stress.
     mid: [Vec<Complex64>; 5],
-    /// Real-space height gradient h_x, h_y, row-major [y][x] (overwritten by V).
+    /// Real-space height gradient h_x, h_y (overwritten by V), by row pairs:
+    /// rows i, i + 1 are the 2n values from i n on, interleaved as the complex
+    /// row a + i b that their transform takes and gives (see [`RowFfts`]).
+    /// Every real-space operation is pointwise, so the order costs nothing.
     grad: [Vec<f64>; 2],
     /// Column-block buffers (BLOCK columns of n, column-major): the height
     /// gradient, the A columns and in place the stress, V.
     col: [Vec<Complex64>; 3],
-    /// Real-space rows: A, then the stress.
+    /// Real-space row pairs (interleaved as `grad`): A, then the stress.
     rows: [Vec<f64>; 3],
     scratch: Vec<Complex64>,
     /// Energy per disc mode, summed in packed order.
@@ -522,17 +525,19 @@ struct RowFfts {
     /// 1/A (inverse) and the cell area a^2 (forward).
     norm: f64,
     cell: f64,
-    /// One complex row of n on the way into a transform (destroyed by it), and its result.
+    /// One complex row of n on the way into an inverse transform (destroyed
+    /// by it), and a forward transform's result.
     buf: Vec<Complex64>,
     spec: Vec<Complex64>,
     scratch: Vec<Complex64>,
 }
 
 impl RowFfts {
-    /// out[..n] <- (1/A) sum_kx mid(kx, i) e^{ikx x} and out[n..2n] the same
+    /// out[2x] <- (1/A) sum_kx mid(kx, i) e^{ikx x} and out[2x + 1] the same
     /// for row i + 1: the real inverse transforms of two Hermitian half rows
     /// of the tiled `mid`, zero beyond the `cols` disc columns (the imaginary
-    /// part at kx = 0 is dropped, as a real transform does).
+    /// part at kx = 0 is dropped, as a real transform does), interleaved as
+    /// the transform leaves them.
     fn inverse2(&mut self, mid: &[Complex64], i: usize, cols: usize, out: &mut [f64]) {
         let n = self.buf.len();
         let (norm, z) = (self.norm, &mut self.buf[..]);
@@ -557,28 +562,18 @@ impl RowFfts {
                 z[n - k] = Complex64::new(a.re + b.im, b.re - a.im) * norm;
             }
         }
-        let spec = &mut self.spec[..];
         self.inv
-            .process_outofplace_with_scratch(z, spec, &mut self.scratch);
-        let (o0, o1) = out.split_at_mut(n);
-        for ((a, b), v) in o0.iter_mut().zip(o1.iter_mut()).zip(spec.iter()) {
-            *a = v.re;
-            *b = v.im;
-        }
+            .process_outofplace_with_scratch(z, as_complex(out), &mut self.scratch);
     }
 
-    /// mid(kx, i) <- a^2 sum_x inp[x] e^{-ikx x} and mid(kx, i + 1) the same
-    /// for inp[n + x], for kx < cols, in the tiled `mid`.
-    fn forward2(&mut self, inp: &[f64], mid: &mut [Complex64], i: usize, cols: usize) {
+    /// mid(kx, i) <- a^2 sum_x inp[2x] e^{-ikx x} and mid(kx, i + 1) the same
+    /// for inp[2x + 1], for kx < cols, in the tiled `mid`. `inp` (two rows
+    /// interleaved, as [`Self::inverse2`] writes them) is destroyed.
+    fn forward2(&mut self, inp: &mut [f64], mid: &mut [Complex64], i: usize, cols: usize) {
         let n = self.buf.len();
-        let z = &mut self.buf[..];
-        let (r0, r1) = inp.split_at(n);
-        for ((v, a), b) in z.iter_mut().zip(r0).zip(r1) {
-            *v = Complex64::new(*a, *b);
-        }
         let spec = &mut self.spec[..];
         self.fwd
-            .process_outofplace_with_scratch(z, spec, &mut self.scratch);
+            .process_outofplace_with_scratch(as_complex(inp), spec, &mut self.scratch);
         let (z, half) = (&self.spec[..], 0.5 * self.cell);
         for (t, tile) in mid.chunks_exact_mut(BLOCK * n).enumerate() {
             let k0 = t * BLOCK;
@@ -602,6 +597,14 @@ impl RowFfts {
             }
         }
     }
+}
+
+/// Two rows interleaved, (a_0 b_0 a_1 b_1 ...), seen as the complex row a + i b.
+fn as_complex(v: &mut [f64]) -> &mut [Complex64] {
+    assert!(v.len().is_multiple_of(2));
+    // SAFETY: Complex64 is repr(C) { re: f64, im: f64 }, with f64's alignment;
+    // the slice covers the same bytes and borrows `v` mutably for as long.
+    unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<Complex64>(), v.len() / 2) }
 }
 
 #[inline]
@@ -734,7 +737,7 @@ impl ForceWork for TetheredWork {
                 *c = 0.5 * gx * gy;
             }
             for a in 0..3 {
-                t.forward2(&rows[a], &mut mid[2 + a], i, cols);
+                t.forward2(&mut rows[a], &mut mid[2 + a], i, cols);
             }
         }
         // 2. Column pass: the disc modes of A are S_ij; per disc mode the linear
@@ -831,7 +834,7 @@ impl ForceWork for TetheredWork {
                 *gy = vy;
             }
             for g in 0..2 {
-                t.forward2(&grad[g][rr.clone()], &mut mid[g], i, cols);
+                t.forward2(&mut grad[g][rr.clone()], &mut mid[g], i, cols);
             }
         }
         // 4. Column pass of V; F_h = -i q_j V_j on the disc.
@@ -918,7 +921,8 @@ mod tests {
             let mut back = vec![z; tiles * BLOCK * n];
             for i in (0..n).step_by(2) {
                 t.inverse2(&mid, i, cols, &mut out);
-                t.forward2(&out, &mut back, i, cols);
+                let pair = out.clone();
+                t.forward2(&mut out, &mut back, i, cols);
                 for r in 0..2 {
                     let mut half = vec![z; n / 2 + 1];
                     for k in 0..cols {
@@ -927,8 +931,8 @@ mod tests {
                     half[0].im = 0.0;
                     let mut real = vec![0.0; n];
                     ri.process(&mut half, &mut real).unwrap();
-                    let row = &out[r * n..(r + 1) * n];
-                    for (a, b) in row.iter().zip(&real) {
+                    let row = pair.iter().skip(r).step_by(2);
+                    for (a, b) in row.zip(&real) {
                         assert!(
                             (a - norm * b).abs() < 1e-13 * n as f64,
                             "n {n} row {} inverse",
