@@ -941,35 +941,42 @@ impl Plan {
 
     /// For a model with a nonlinear force: its evaluations per step (per move
     /// for mala, per trajectory for hmc), which set the cost; None otherwise.
-    fn force_evals_per_step(&self) -> Option<u64> {
-        self.model.nonlinear(&self.modes)?;
+    /// With the FFTs of one evaluation.
+    fn force_evals_per_step(&self) -> Option<(u64, usize)> {
+        let ffts = self.model.nonlinear(&self.modes)?.ffts_per_eval();
         let d = &self.scene.dynamics;
-        Some(match d.integrator {
+        let evals = match d.integrator {
             IntegratorKind::Etd1 => 1,
             IntegratorKind::Hmc => d.hmc_steps + 1,
             _ => 2,
-        })
+        };
+        Some((evals, ffts))
     }
 
     /// Estimated CPU seconds of one replica of a nonlinear scene: per force
     /// evaluation 1.2x its 10 FFTs, per step another 0.25x for the map and the
     /// normals (README, "Time per step vs its FFTs"); one evaluation of 128^2
     /// took 0.38 - 0.40 ms on the Zen 3 host of 2026-12-22 (`cargo bench --bench
-    /// tethered -- fft`), scaled as n^2 log n. The observers are not counted.
-    /// Against runs on that host, one thread: configs/tethered-anomalous.toml
-    /// (hmc) 1.15x the estimate, the 128^2 Rouse rates 0.8 - 0.9x, the 64^2 Zimm
-    /// phonon rates 2.2x, tethered-harmonic 1.9x, tethered-zimm-dynamics 2.1x
-    /// and tethered-rouse-dynamics (S(k,t) at every step) 3.6x. (Until then the
-    /// constant was 10 FFTs of 256^2 in 4.5 ms, from a loaded Intel host, and
-    /// the estimate 2 - 2.5x too high for the hmc and Rouse-rate runs.)
-    fn nonlinear_seconds_per_replica(&self, evals: u64) -> f64 {
+    /// tethered -- fft`), scaled as n^2 log n, and an evaluation of `ffts` FFTs
+    /// as ffts/10 of that (the h-only force takes 8). The observers are not
+    /// counted. Against runs on that host, one thread, with 10 FFTs for every
+    /// force: configs/tethered-anomalous.toml (hmc) 1.15x the estimate, the
+    /// 128^2 Rouse rates 0.8 - 0.9x, the 64^2 Zimm phonon rates 2.2x,
+    /// tethered-harmonic 1.9x, tethered-zimm-dynamics 2.1x and
+    /// tethered-rouse-dynamics (S(k,t) at every step) 3.6x; the h-only force
+    /// with 8 FFTs took 15 % less for the Rouse rates, which puts them at
+    /// 0.85 - 0.95x the estimate with 8. (Until then the constant was 10 FFTs of 256^2 in
+    /// 4.5 ms, from a loaded Intel host, and the estimate 2 - 2.5x too high for
+    /// the hmc and Rouse-rate runs.)
+    fn nonlinear_seconds_per_replica(&self, evals: u64, ffts: usize) -> f64 {
         let n = self.scene.box_.n as f64;
         // One evaluation (10 FFTs) at 128x128 on a Zen 3 host (2026-12-22).
         let ten_ffts = 0.40e-3 * n * n * n.log2() / (128.0 * 128.0 * 7.0);
+        let eval = ten_ffts * ffts as f64 / 10.0;
         let run = &self.scene.run;
         let steps = (run.steps + run.equilibration) as f64;
         let presample = (run.presample * (run.presample_steps + 1)) as f64;
-        ten_ffts * (steps * (1.2 * evals as f64 + 0.25) + presample * 1.2)
+        eval * (steps * 1.2 * evals as f64 + presample * 1.2) + ten_ffts * steps * 0.25
     }
 
     /// The plan, as `flicker check` prints it.
@@ -1132,9 +1139,9 @@ impl Plan {
                 "about {:.1} s at 1e8 per second per thread on {threads} threads",
                 updates / 1e8 / threads as f64
             ),
-            Some(k) => format!(
-                "about {:.1} s on {threads} threads for the force alone: {k} force evaluation(s) per step of 10 FFTs each, one taken as 0.40 ms at 128x128 (a Zen 3 host) scaled as n^2 log n; observers not counted: measured runs took 0.8 - 3.6x that, the most with S(k,t) at every step",
-                self.nonlinear_seconds_per_replica(k) * run.replicas as f64
+            Some((k, ffts)) => format!(
+                "about {:.1} s on {threads} threads for the force alone: {k} force evaluation(s) per step of {ffts} FFTs each, 10 taken as 0.40 ms at 128x128 (a Zen 3 host) scaled as n^2 log n; observers not counted: measured runs took 0.8 - 3.6x that, the most with S(k,t) at every step",
+                self.nonlinear_seconds_per_replica(k, ffts) * run.replicas as f64
                     / threads.min(run.replicas as usize).max(1) as f64
             ),
         };

@@ -37,6 +37,9 @@ pub trait NonlinearForce: Send + Sync {
     fn workspace(&self) -> Box<dyn ForceWork>;
     /// Lines for `flicker check`.
     fn describe(&self) -> Vec<String>;
+    /// Real 2D n x n FFTs per evaluation: the unit of `flicker check`'s cost
+    /// estimate.
+    fn ffts_per_eval(&self) -> usize;
     /// Ascending runs of packed modes outside which N(x) is exactly +0 for
     /// every component and every x, if the force has such a support (etd2's
     /// correction then skips the modes outside: x - 0 c = x, the same bits).

@@ -454,8 +454,22 @@ impl NonlinearForce for TetheredForce {
                         .max(self.col_inv.get_outofplace_scratch_len())
                 ],
             },
-            mid: std::array::from_fn(|_| vec![z; self.blocks.len() * BLOCK * n]),
-            grad: std::array::from_fn(|_| vec![0.0; n * n]),
+            // Only what the model's passes use (module docs of the two paths).
+            mid: std::array::from_fn(|a| {
+                let used = !(self.young.is_some() && a == 4);
+                vec![
+                    z;
+                    if used {
+                        self.blocks.len() * BLOCK * n
+                    } else {
+                        0
+                    }
+                ]
+            }),
+            grad: std::array::from_fn(|a| {
+                let used = self.young.is_some() || a < 2;
+                vec![0.0; if used { n * n } else { 0 }]
+            }),
             col: std::array::from_fn(|_| vec![z; BLOCK * n]),
             rows: std::array::from_fn(|_| vec![0.0; 2 * n]),
             scratch: vec![z; scratch],
@@ -468,16 +482,20 @@ impl NonlinearForce for TetheredForce {
     }
     fn describe(&self) -> Vec<String> {
         vec![format!(
-            "nonlinear force{} pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); 10 real 2D FFTs of {n}x{n} per force evaluation (column passes only over the {} columns kx that meet the disc; row passes two real rows per complex transform)",
+            "nonlinear force{} pseudo-spectral on the {n}x{n} grid, dealiased by the 2/3 rule: {} packed modes with 3|k| < n = {n} carry the coupling, the nonlinear strain projected onto them (products exact, no aliasing); {} real 2D FFTs of {n}x{n} per force evaluation (column passes only over the {} columns kx that meet the disc; row passes two real rows per complex transform)",
             if self.young.is_some() {
-                " (h only: stress Y P^T(k) Phi_k of the transverse strain Phi = P^T A)"
+                " (h only: the transverse strain Phi = P^T A = K/q^2 from the Gaussian curvature K = h_xx h_yy - h_xy^2, stress Y P^T(k) Phi_k)"
             } else {
                 ""
             },
             self.disc,
+            self.ffts_per_eval(),
             self.cols,
             n = self.n
         )]
+    }
+    fn ffts_per_eval(&self) -> usize {
+        if self.young.is_some() { 8 } else { 10 }
     }
 }
 
@@ -496,14 +514,17 @@ struct TetheredWork {
     /// Half-plane spectra, columns kx < cols only, in tiles of [`BLOCK`]
     /// columns: (kx, ky = row i) at (kx / BLOCK) BLOCK n + i BLOCK + kx % BLOCK,
     /// so a row pass writes and reads whole cache lines, and a column block is
-    /// one contiguous tile: 0, 1 the height gradient, later V; 2..5 A_xx, A_yy,
-    /// A_xy, later the stress.
+    /// one contiguous tile. Full model: 0, 1 the height gradient, later V;
+    /// 2..5 A_xx, A_yy, A_xy, later the stress. h-only model: 0..3 the height's
+    /// Hessian, later its products with w; 3 the curvature K, later w; 4 unused.
     mid: [Vec<Complex64>; 5],
-    /// Real-space height gradient h_x, h_y (overwritten by V), by row pairs:
-    /// rows i, i + 1 are the 2n values from i n on, interleaved as the complex
-    /// row a + i b that their transform takes and gives (see [`RowFfts`]).
-    /// Every real-space operation is pointwise, so the order costs nothing.
-    grad: [Vec<f64>; 2],
+    /// Real-space fields by row pairs: rows i, i + 1 are the 2n values from
+    /// i n on, interleaved as the complex row a + i b that their transform
+    /// takes and gives (see [`RowFfts`]); every real-space operation is
+    /// pointwise, so the order costs nothing. Full model: h_x, h_y
+    /// (overwritten by V), 2 unused; h-only model: h_xx, h_yy, h_xy
+    /// (overwritten by their products with w).
+    grad: [Vec<f64>; 3],
     /// Column-block buffers (BLOCK columns of n, column-major): the height
     /// gradient, the A columns and in place the stress, V.
     col: [Vec<Complex64>; 3],
@@ -680,6 +701,123 @@ impl TetheredWork {
     }
 }
 
+impl TetheredWork {
+    /// The h-only force of V_eff = (Y/2) int Phi^2, through the Gaussian
+    /// curvature: P^T_ij A_ij(q) = K(q)/q^2 with K = h_xx h_yy - h_xy^2, an
+    /// identity of the product rule that holds exactly on the disc, where the
+    /// dealiased products are the exact convolutions (docs/tethered.md,
+    /// "Statics with the phonons integrated out"). Its variation gives
+    /// dV/dh = d_xx(w h_yy) + d_yy(w h_xx) - 2 d_xy(w h_xy) with
+    /// w(q) = Y Phi(q)/q^2. 8 real 2D transforms (the Hessian 3 inverse, K
+    /// forward, w inverse, the products 3 forward) where the strain route of
+    /// the full model takes 10.
+    fn eval_effective(&mut self, x: &Fields, out: &mut Fields, energy: bool, y: f64) -> f64 {
+        let TetheredWork {
+            f,
+            t,
+            mid,
+            grad,
+            col,
+            rows,
+            scratch,
+            terms,
+        } = self;
+        let (n, cols) = (f.n, f.cols);
+        // 1. The Hessian of the disc modes -> column pass (3 inverse).
+        for b in f.blocks.iter() {
+            let len = b.width * n;
+            let [cxx, cyy, cxy] = col;
+            let (cxx, cyy, cxy) = (&mut cxx[..len], &mut cyy[..len], &mut cxy[..len]);
+            for d in &b.modes {
+                let h = x.c[0][d.m as usize];
+                put(cxx, d, h * -(d.qx * d.qx));
+                put(cyy, d, h * -(d.qy * d.qy));
+                put(cxy, d, h * -(d.qx * d.qy));
+            }
+            for (a, c) in [cxx, cyy, cxy].into_iter().enumerate() {
+                zero_holes(c, b);
+                f.col_inv.process_with_scratch(c, scratch);
+                scatter(&mut mid[a], c, b, n);
+            }
+        }
+        // Row pass: the Hessian in real space, K two rows at a time -> its
+        // row pass forward.
+        for i in (0..n).step_by(2) {
+            let rr = i * n..(i + 2) * n;
+            for a in 0..3 {
+                t.inverse2(&mid[a], i, cols, &mut grad[a][rr.clone()]);
+            }
+            let [hxx, hyy, hxy] = &*grad;
+            for (((k, a), b), c) in rows[0]
+                .iter_mut()
+                .zip(&hxx[rr.clone()])
+                .zip(&hyy[rr.clone()])
+                .zip(&hxy[rr.clone()])
+            {
+                *k = a * b - c * c;
+            }
+            t.forward2(&mut rows[0], &mut mid[3], i, cols);
+        }
+        // 2. Column pass: Phi = K/q^2 on the disc, its energy, and w = Y Phi/q^2
+        //    in place of K, straight back through the inverse column transform.
+        //    As in the full model, each mode reads only its own offset first.
+        for b in f.blocks.iter() {
+            let c = &mut col[0][..b.width * n];
+            gather(c, &mid[3], b, n);
+            f.col_fwd.process_with_scratch(c, scratch);
+            for d in &b.modes {
+                let q2 = d.qx * d.qx + d.qy * d.qy;
+                let phi = c[d.at as usize] / q2;
+                put(c, d, phi * (y / q2));
+                if energy {
+                    // (Y/2)|Phi|^2 for q and -q.
+                    terms[d.k as usize] = y * phi.norm_sqr();
+                }
+            }
+            zero_holes(c, b);
+            f.col_inv.process_with_scratch(c, scratch);
+            scatter(&mut mid[3], c, b, n);
+        }
+        // 3. Row pass: w in real space, the products w h_ab in place of the
+        //    Hessian, their row pass forward.
+        for i in (0..n).step_by(2) {
+            let rr = i * n..(i + 2) * n;
+            t.inverse2(&mid[3], i, cols, &mut rows[0]);
+            for a in 0..3 {
+                let g = &mut grad[a][rr.clone()];
+                for (v, w) in g.iter_mut().zip(&rows[0]) {
+                    *v *= w;
+                }
+                t.forward2(g, &mut mid[a], i, cols);
+            }
+        }
+        // 4. Column pass of the products; dV/dh = -q_x^2 P_yy - q_y^2 P_xx
+        //    + 2 q_x q_y P_xy on the disc.
+        for b in f.blocks.iter() {
+            let len = b.width * n;
+            let [pxx, pyy, pxy] = col;
+            let (pxx, pyy, pxy) = (&mut pxx[..len], &mut pyy[..len], &mut pxy[..len]);
+            for (a, c) in [&mut *pxx, &mut *pyy, &mut *pxy].into_iter().enumerate() {
+                gather(c, &mid[a], b, n);
+                f.col_fwd.process_with_scratch(c, scratch);
+            }
+            for d in &b.modes {
+                let o = d.at as usize;
+                out.c[0][d.m as usize] =
+                    pyy[o] * -(d.qx * d.qx) - pxx[o] * (d.qy * d.qy) + pxy[o] * (2.0 * d.qx * d.qy);
+            }
+        }
+        if !energy {
+            return 0.0;
+        }
+        let mut en = 0.0;
+        for t in terms.iter() {
+            en += t;
+        }
+        en / f.area
+    }
+}
+
 impl ForceWork for TetheredWork {
     fn eval(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
         self.clear(out);
@@ -688,6 +826,9 @@ impl ForceWork for TetheredWork {
 
     /// Writes every disc mode of h (and of u_L, u_T in the full model), nothing else.
     fn eval_on_support(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
+        if let Some(y) = self.f.young {
+            return self.eval_effective(x, out, energy, y);
+        }
         let TetheredWork {
             f,
             t,
@@ -755,55 +896,37 @@ impl ForceWork for TetheredWork {
                 gather(c, &mid[2 + a], b, n);
                 f.col_fwd.process_with_scratch(c, scratch);
             }
-            if let Some(y) = f.young {
-                for d in &b.modes {
-                    let o = d.at as usize;
-                    let (sxx, syy, sxy) = (sa[o], sb[o], sc[o]);
-                    let (cx, cy) = (d.cx, d.cy);
-                    // Effective model: stress Y Phi P^T_ij, Phi = P^T_ij S_ij (P^T = 1 - khat khat).
-                    let phi = sxx * (cy * cy) + syy * (cx * cx) - sxy * (2.0 * cx * cy);
-                    let t = phi * y;
-                    put(sa, d, t * (cy * cy));
-                    put(sb, d, t * (cx * cx));
-                    put(sc, d, -t * (cx * cy));
-                    if energy {
-                        // (Y/2)|Phi|^2 for q and -q.
-                        terms[d.k as usize] = y * phi.norm_sqr();
-                    }
-                }
-            } else {
-                for d in &b.modes {
-                    let (o, m) = (d.at as usize, d.m as usize);
-                    let (sxx, syy, sxy) = (sa[o], sb[o], sc[o]);
-                    let (ul, ut) = (x.c[1][m], x.c[2][m]);
-                    let ux = ul * d.cx - ut * d.cy;
-                    let uy = ul * d.cy + ut * d.cx;
-                    let exx = i_times(d.qx, ux);
-                    let eyy = i_times(d.qy, uy);
-                    let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
-                    let strs = sxx + syy;
-                    // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
-                    let txx = 2.0 * mu * sxx + lam * strs;
-                    let tyy = 2.0 * mu * syy + lam * strs;
-                    let txy = 2.0 * mu * sxy;
-                    let fx = -i_times(d.qx, txx) - i_times(d.qy, txy);
-                    let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
-                    out.c[1][m] = fx * d.cx + fy * d.cy;
-                    out.c[2][m] = -fx * d.cy + fy * d.cx;
-                    // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
-                    let tr = exx + eyy + strs;
-                    put(sa, d, 2.0 * mu * (exx + sxx) + lam * tr);
-                    put(sb, d, 2.0 * mu * (eyy + syy) + lam * tr);
-                    put(sc, d, 2.0 * mu * (exy + sxy));
-                    if energy {
-                        // (1/A) sum over the full plane; each packed disc mode is q and -q.
-                        let tre = exx + eyy;
-                        terms[d.k as usize] = 2.0
-                            * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
-                                + lam * re(tre, strs)
-                                + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
-                                + 0.5 * lam * strs.norm_sqr());
-                    }
+            for d in &b.modes {
+                let (o, m) = (d.at as usize, d.m as usize);
+                let (sxx, syy, sxy) = (sa[o], sb[o], sc[o]);
+                let (ul, ut) = (x.c[1][m], x.c[2][m]);
+                let ux = ul * d.cx - ut * d.cy;
+                let uy = ul * d.cy + ut * d.cx;
+                let exx = i_times(d.qx, ux);
+                let eyy = i_times(d.qy, uy);
+                let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
+                let strs = sxx + syy;
+                // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
+                let txx = 2.0 * mu * sxx + lam * strs;
+                let tyy = 2.0 * mu * syy + lam * strs;
+                let txy = 2.0 * mu * sxy;
+                let fx = -i_times(d.qx, txx) - i_times(d.qy, txy);
+                let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
+                out.c[1][m] = fx * d.cx + fy * d.cy;
+                out.c[2][m] = -fx * d.cy + fy * d.cx;
+                // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
+                let tr = exx + eyy + strs;
+                put(sa, d, 2.0 * mu * (exx + sxx) + lam * tr);
+                put(sb, d, 2.0 * mu * (eyy + syy) + lam * tr);
+                put(sc, d, 2.0 * mu * (exy + sxy));
+                if energy {
+                    // (1/A) sum over the full plane; each packed disc mode is q and -q.
+                    let tre = exx + eyy;
+                    terms[d.k as usize] = 2.0
+                        * (2.0 * mu * (re(exx, sxx) + re(eyy, syy) + 2.0 * re(exy, sxy))
+                            + lam * re(tre, strs)
+                            + mu * (sxx.norm_sqr() + syy.norm_sqr() + 2.0 * sxy.norm_sqr())
+                            + 0.5 * lam * strs.norm_sqr());
                 }
             }
             for (a, c) in [sa, sb, sc].into_iter().enumerate() {
@@ -820,7 +943,7 @@ impl ForceWork for TetheredWork {
                 t.inverse2(&mid[2 + a], i, cols, &mut rows[a]);
             }
             let [sxx, syy, sxy] = &*rows;
-            let [hx, hy] = &mut *grad;
+            let [hx, hy, _] = &mut *grad;
             for ((((gx, gy), a), b), c) in hx[rr.clone()]
                 .iter_mut()
                 .zip(hy[rr.clone()].iter_mut())
