@@ -231,12 +231,12 @@ fn fft_table() {
         TRIAL * 1e3
     );
     println!(
-        "\"10 FFTs\": 10 full real 2D n x n transforms; \"pruned\": the same with the column passes over the disc columns only, as the force takes them; \"normals\": the 3(n^2 - 1) normals of one step drawn into a buffer. Absolute columns: medians over the rounds; ratios: median (min–max) over the rounds of the ratio within a round.\n"
+        "\"10 FFTs\": 10 full real 2D n x n transforms; \"pruned\": the same with the column passes over the disc columns only, as the force takes them; \"normals\": the 3(n^2 - 1) normals of one step drawn into a buffer; \"h-only eval\": the force of the model with the phonons integrated out (8 FFTs: the Gaussian-curvature route). Absolute columns: medians over the rounds; ratios: median (min–max) over the rounds of the ratio within a round.\n"
     );
     println!(
-        "| n | 10 FFTs | 10 pruned | normals | force eval | etd1 step | etd2 step | eval / 10 FFTs | etd1 / 10 FFTs | etd1 / (10 FFTs + normals) | etd2 / 20 FFTs | etd2 / (20 FFTs + normals) |"
+        "| n | 10 FFTs | 10 pruned | normals | force eval | etd1 step | etd2 step | eval / 10 FFTs | etd1 / 10 FFTs | etd1 / (10 FFTs + normals) | etd2 / 20 FFTs | etd2 / (20 FFTs + normals) | h-only eval | h-only eval / 8 FFTs |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let sizes: Vec<usize> = env_list("TETHERED_FFT_N", vec![32, 64, 128, 256]);
     for n in sizes {
         let ms = ModeSet::new(n, n as f64);
@@ -246,6 +246,7 @@ fn fft_table() {
         let mut z = vec![0.0; 3 * (n * n - 1)];
         let mut zn = Noise::for_replica(7, 0);
         let mut w = force.workspace();
+        let mut w_eff = TetheredForce::new(1.0, 1.0, &ms).effective().workspace();
         let p1 = plan(&scene(
             n,
             1.0,
@@ -260,7 +261,8 @@ fn fft_table() {
         ));
         let (mut x, mut noise) = start(&p2, 1);
         let mut out = Fields::zeros(3, ms.len());
-        // 0 FFTs, 1 eval, 2 etd1, 3 etd2, 4 pruned, 5 normals.
+        let mut out_eff = Fields::zeros(3, ms.len());
+        // 0 FFTs, 1 eval, 2 etd1, 3 etd2, 4 pruned, 5 normals, 6 h-only eval.
         let mut run = |i: usize| match i {
             0 => ffts.ten(),
             1 => {
@@ -271,12 +273,21 @@ fn fft_table() {
             2 => p1.integrator.advance(&mut x, Gap::Steps(1), &mut noise),
             3 => p2.integrator.advance(&mut x, Gap::Steps(1), &mut noise),
             4 => pruned.ten(),
+            6 => {
+                w_eff.eval_on_support(&x, &mut out_eff, false);
+                black_box(&mut out_eff);
+            }
             _ => {
                 zn.fill(&mut z);
                 black_box(&mut z);
             }
         };
-        let t = interleaved(&mut run, &[0, 1, 0, 2, 0, 3, 0, 4, 5], ROUNDS, TRIAL);
+        let t = interleaved(
+            &mut run,
+            &[0, 1, 0, 2, 0, 3, 0, 4, 5, 0, 6, 0],
+            ROUNDS,
+            TRIAL,
+        );
         assert!(x.all_finite());
         let around = |a: usize| -> Vec<f64> {
             t[a].iter()
@@ -289,10 +300,11 @@ fn fft_table() {
             f.iter().zip(&t[8]).map(|(f, z)| k * f + z).collect()
         };
         let twice: Vec<f64> = f_2.iter().map(|f| 2.0 * f).collect();
+        let eight: Vec<f64> = around(9).iter().map(|f| 0.8 * f).collect();
         let med = |v: &[f64]| spread(v.to_vec()).0;
         let all_f: Vec<f64> = [0, 2, 4, 6].iter().flat_map(|&a| t[a].clone()).collect();
         println!(
-            "| {n} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {} | {} | {} | {} | {} |",
+            "| {n} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {:.3e} | {} | {} | {} | {} | {} | {:.3e} | {} |",
             med(&all_f),
             med(&t[7]),
             med(&t[8]),
@@ -304,6 +316,8 @@ fn fft_table() {
             ratio(&t[3], &plus(&f_1, 1.0)),
             ratio(&t[5], &twice),
             ratio(&t[5], &plus(&f_2, 2.0)),
+            med(&t[10]),
+            ratio(&t[10], &eight),
         );
     }
     println!();
