@@ -417,28 +417,15 @@ impl TetheredForce {
         self
     }
 
-    /// Packed modes that carry the nonlinear coupling.
-    pub fn disc_modes(&self) -> usize {
-        self.disc
-    }
-
-    /// Columns kx = 0..cols of the half plane that meet the disc: the only ones
-    /// whose column transforms the force computes (the others are zero on the
-    /// way in and not needed on the way out).
-    pub fn disc_columns(&self) -> usize {
-        self.cols
-    }
-}
-
-impl NonlinearForce for TetheredForce {
-    fn workspace(&self) -> Box<dyn ForceWork> {
+    /// One replica's buffers (what [`NonlinearForce::workspace`] boxes).
+    fn work(&self) -> TetheredWork {
         let n = self.n;
         let z = Complex64::new(0.0, 0.0);
         let scratch = self
             .col_fwd
             .get_inplace_scratch_len()
             .max(self.col_inv.get_inplace_scratch_len());
-        Box::new(TetheredWork {
+        TetheredWork {
             f: self.clone(),
             t: RowFfts {
                 fwd: self.col_fwd.clone(),
@@ -474,7 +461,25 @@ impl NonlinearForce for TetheredForce {
             rows: std::array::from_fn(|_| vec![0.0; 2 * n]),
             scratch: vec![z; scratch],
             terms: vec![0.0; self.disc],
-        })
+        }
+    }
+
+    /// Packed modes that carry the nonlinear coupling.
+    pub fn disc_modes(&self) -> usize {
+        self.disc
+    }
+
+    /// Columns kx = 0..cols of the half plane that meet the disc: the only ones
+    /// whose column transforms the force computes (the others are zero on the
+    /// way in and not needed on the way out).
+    pub fn disc_columns(&self) -> usize {
+        self.cols
+    }
+}
+
+impl NonlinearForce for TetheredForce {
+    fn workspace(&self) -> Box<dyn ForceWork> {
+        Box::new(self.work())
     }
     /// Every component's force is exactly zero outside the disc.
     fn support(&self) -> Option<Vec<std::ops::Range<usize>>> {
@@ -559,6 +564,7 @@ impl RowFfts {
     /// of the tiled `mid`, zero beyond the `cols` disc columns (the imaginary
     /// part at kx = 0 is dropped, as a real transform does), interleaved as
     /// the transform leaves them.
+    #[inline(always)]
     fn inverse2(&mut self, mid: &[Complex64], i: usize, cols: usize, out: &mut [f64]) {
         let n = self.buf.len();
         let (norm, z) = (self.norm, &mut self.buf[..]);
@@ -590,6 +596,7 @@ impl RowFfts {
     /// mid(kx, i) <- a^2 sum_x inp[2x] e^{-ikx x} and mid(kx, i + 1) the same
     /// for inp[2x + 1], for kx < cols, in the tiled `mid`. `inp` (two rows
     /// interleaved, as [`Self::inverse2`] writes them) is destroyed.
+    #[inline(always)]
     fn forward2(&mut self, inp: &mut [f64], mid: &mut [Complex64], i: usize, cols: usize) {
         let n = self.buf.len();
         let spec = &mut self.spec[..];
@@ -621,6 +628,7 @@ impl RowFfts {
 }
 
 /// Two rows interleaved, (a_0 b_0 a_1 b_1 ...), seen as the complex row a + i b.
+#[inline(always)]
 fn as_complex(v: &mut [f64]) -> &mut [Complex64] {
     assert!(v.len().is_multiple_of(2));
     // SAFETY: Complex64 is repr(C) { re: f64, im: f64 }, with f64's alignment;
@@ -628,12 +636,12 @@ fn as_complex(v: &mut [f64]) -> &mut [Complex64] {
     unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast::<Complex64>(), v.len() / 2) }
 }
 
-#[inline]
+#[inline(always)]
 fn i_times(q: f64, z: Complex64) -> Complex64 {
     Complex64::new(-q * z.im, q * z.re)
 }
 
-#[inline]
+#[inline(always)]
 fn put(col: &mut [Complex64], d: &DiscMode, z: Complex64) {
     col[d.at as usize] = z;
     if d.conj != NO_CONJ {
@@ -641,6 +649,7 @@ fn put(col: &mut [Complex64], d: &DiscMode, z: Complex64) {
     }
 }
 
+#[inline(always)]
 fn zero_holes(col: &mut [Complex64], b: &ColBlock) {
     for r in &b.holes {
         col[r.clone()].fill(Complex64::new(0.0, 0.0));
@@ -648,6 +657,7 @@ fn zero_holes(col: &mut [Complex64], b: &ColBlock) {
 }
 
 /// buf <- the block's tile of `mid`, column-major (one contiguous read).
+#[inline(always)]
 fn gather(buf: &mut [Complex64], mid: &[Complex64], b: &ColBlock, n: usize) {
     let tile = mid[b.j0 * n..(b.j0 + BLOCK) * n].chunks_exact(BLOCK);
     if b.width == BLOCK {
@@ -667,6 +677,7 @@ fn gather(buf: &mut [Complex64], mid: &[Complex64], b: &ColBlock, n: usize) {
 }
 
 /// The block's tile of `mid` <- buf (column-major).
+#[inline(always)]
 fn scatter(mid: &mut [Complex64], buf: &[Complex64], b: &ColBlock, n: usize) {
     let tile = mid[b.j0 * n..(b.j0 + BLOCK) * n].chunks_exact_mut(BLOCK);
     if b.width == BLOCK {
@@ -711,6 +722,7 @@ impl TetheredWork {
     /// w(q) = Y Phi(q)/q^2. 8 real 2D transforms (the Hessian 3 inverse, K
     /// forward, w inverse, the products 3 forward) where the strain route of
     /// the full model takes 10.
+    #[inline(always)]
     fn eval_effective(&mut self, x: &Fields, out: &mut Fields, energy: bool, y: f64) -> f64 {
         let TetheredWork {
             f,
@@ -826,6 +838,30 @@ impl ForceWork for TetheredWork {
 
     /// Writes every disc mode of h (and of u_L, u_T in the full model), nothing else.
     fn eval_on_support(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.eval_on_support_avx2(x, out, energy) };
+        }
+        self.eval_on_support_any(x, out, energy)
+    }
+}
+
+impl TetheredWork {
+    /// The whole evaluation but the FFT kernels (rustfft picks its own) compiled
+    /// for AVX2: the disc loops, packing, products, gathers and scatters.
+    /// Without FMA, so the same operations in the same order: the same bits as
+    /// the baseline build (unit test). A 128^2 Rouse run took 2 - 3 % less CPU
+    /// (three alternated pairs); the FFT benchmark did not resolve it.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn eval_on_support_avx2(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
+        self.eval_on_support_any(x, out, energy)
+    }
+
+    /// Inlined into both builds, with every helper it calls.
+    #[inline(always)]
+    fn eval_on_support_any(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
         if let Some(y) = self.f.young {
             return self.eval_effective(x, out, energy, y);
         }
@@ -1270,6 +1306,36 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    /// The AVX2 build of the evaluation gives the baseline build's bits, full
+    /// and h-only (energy, every component and mode).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_evaluation_has_the_bits_of_the_baseline_one() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let ms = ModeSet::new(24, 13.0);
+        for f in [
+            TetheredForce::new(1.1, 0.6, &ms),
+            TetheredForce::new(1.1, 0.6, &ms).effective(),
+        ] {
+            let mut w = f.work();
+            let x = random_fields(&ms, 31, [3.0, 0.5, 0.4]);
+            let (mut a, mut b) = (Fields::zeros(3, ms.len()), Fields::zeros(3, ms.len()));
+            let ea = w.eval_on_support_any(&x, &mut a, true);
+            // SAFETY: AVX2 is present (checked above).
+            let eb = unsafe { w.eval_on_support_avx2(&x, &mut b, true) };
+            assert_eq!(ea.to_bits(), eb.to_bits());
+            for (p, q) in a.c.iter().flatten().zip(b.c.iter().flatten()) {
+                assert_eq!(
+                    (p.re.to_bits(), p.im.to_bits()),
+                    (q.re.to_bits(), q.im.to_bits())
+                );
+            }
+            assert!(a.c[0].iter().any(|z| z.norm() > 0.0));
         }
     }
 
