@@ -627,6 +627,16 @@ impl RowFfts {
     }
 }
 
+/// V = (1/A) sum of the disc modes' energy terms, summed in packed order (the
+/// same order, so the same bits, for any pass structure).
+fn total(terms: &[f64], area: f64) -> f64 {
+    let mut en = 0.0;
+    for t in terms {
+        en += t;
+    }
+    en / area
+}
+
 /// Two rows interleaved, (a_0 b_0 a_1 b_1 ...), seen as the complex row a + i b.
 #[inline(always)]
 fn as_complex(v: &mut [f64]) -> &mut [Complex64] {
@@ -819,14 +829,7 @@ impl TetheredWork {
                     pyy[o] * -(d.qx * d.qx) - pxx[o] * (d.qy * d.qy) + pxy[o] * (2.0 * d.qx * d.qy);
             }
         }
-        if !energy {
-            return 0.0;
-        }
-        let mut en = 0.0;
-        for t in terms.iter() {
-            en += t;
-        }
-        en / f.area
+        if energy { total(terms, f.area) } else { 0.0 }
     }
 }
 
@@ -1010,14 +1013,7 @@ impl TetheredWork {
                 out.c[0][d.m as usize] = -i_times(d.qx, vx[o]) - i_times(d.qy, vy[o]);
             }
         }
-        if !energy {
-            return 0.0;
-        }
-        let mut en = 0.0;
-        for t in terms.iter() {
-            en += t;
-        }
-        en / f.area
+        if energy { total(terms, f.area) } else { 0.0 }
     }
 }
 #[cfg(test)]
