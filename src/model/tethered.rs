@@ -421,6 +421,7 @@ impl TetheredForce {
     fn work(&self) -> TetheredWork {
         let n = self.n;
         let z = Complex64::new(0.0, 0.0);
+        let tiles = self.blocks.len() * BLOCK * n;
         let scratch = self
             .col_fwd
             .get_inplace_scratch_len()
@@ -441,17 +442,10 @@ impl TetheredForce {
                         .max(self.col_inv.get_outofplace_scratch_len())
                 ],
             },
-            // Only what the model's passes use (module docs of the two paths).
+            // Only the buffers the model's passes use (see the fields' docs).
             mid: std::array::from_fn(|a| {
-                let used = !(self.young.is_some() && a == 4);
-                vec![
-                    z;
-                    if used {
-                        self.blocks.len() * BLOCK * n
-                    } else {
-                        0
-                    }
-                ]
+                let unused = self.young.is_some() && a == 4;
+                vec![z; if unused { 0 } else { tiles }]
             }),
             grad: std::array::from_fn(|a| {
                 let used = self.young.is_some() || a < 2;
