@@ -60,6 +60,14 @@ pub trait ForceWork: Send {
     fn eval_on_support(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
         self.eval(x, out, energy)
     }
+    /// out <- N(x) for the components `comps` (with the same bits as
+    /// [`Self::eval`]); the other components of `out` are left unspecified.
+    /// For a force that can skip work when some components are not wanted
+    /// (the tethered phonons given h: 5 FFTs instead of 10).
+    fn eval_components(&mut self, x: &Fields, out: &mut Fields, comps: &[usize]) {
+        let _ = comps;
+        self.eval(x, out, false);
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -114,6 +122,8 @@ pub struct Slaved {
     force: Arc<dyn NonlinearForce>,
     /// Per slaved component: (component, E per mode, equilibrium amplitude per real normal).
     comps: Vec<(usize, Vec<f64>, Vec<f64>)>,
+    /// The slaved components (the force is needed on these alone).
+    ids: Vec<usize>,
 }
 
 impl Slaved {
@@ -135,8 +145,9 @@ impl Slaved {
                     .collect();
                 (op.comps[0], e, s)
             })
-            .collect();
-        Slaved { force, comps }
+            .collect::<Vec<_>>();
+        let ids = comps.iter().map(|c| c.0).collect();
+        Slaved { force, comps, ids }
     }
 }
 
@@ -283,7 +294,7 @@ impl NonlinearIntegrator {
     /// x_c <- -N_c(x)/E_c + sqrt(A kT/E_c) z for every slaved component c.
     fn draw_slaved(&self, x: &mut Fields, w: &mut SlavedWork, noise: &mut Noise) {
         let Some(sl) = &self.slaved else { return };
-        w.force.eval(x, &mut w.n, false);
+        w.force.eval_components(x, &mut w.n, &sl.ids);
         noise.fill(&mut w.z);
         let mut k = 0;
         for (c, e, s) in &sl.comps {

@@ -452,7 +452,10 @@ impl TetheredForce {
                 vec![0.0; if used { n * n } else { 0 }]
             }),
             col: std::array::from_fn(|_| vec![z; BLOCK * n]),
-            rows: std::array::from_fn(|_| vec![0.0; 2 * n]),
+            rows: std::array::from_fn(|a| {
+                let used = self.young.is_none() || a == 0;
+                vec![0.0; if used { 2 * n } else { 0 }]
+            }),
             scratch: vec![z; scratch],
             terms: vec![0.0; self.disc],
         }
@@ -527,7 +530,8 @@ struct TetheredWork {
     /// Column-block buffers (BLOCK columns of n, column-major): the height
     /// gradient, the A columns and in place the stress, V.
     col: [Vec<Complex64>; 3],
-    /// Real-space row pairs (interleaved as `grad`): A, then the stress.
+    /// Real-space row pairs (interleaved as `grad`): A, then the stress
+    /// (h-only model: 0 the curvature K, then w; 1, 2 unused).
     rows: [Vec<f64>; 3],
     scratch: Vec<Complex64>,
     /// Energy per disc mode, summed in packed order.
@@ -835,12 +839,31 @@ impl ForceWork for TetheredWork {
 
     /// Writes every disc mode of h (and of u_L, u_T in the full model), nothing else.
     fn eval_on_support(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
+        self.route(x, out, energy, false)
+    }
+
+    /// The phonons' force alone (the full model, h not wanted) stops after
+    /// the strain's transforms: 5 FFTs (the gradient 2 inverse, A 3 forward).
+    /// The phonons' conditional mean given h needs only that.
+    fn eval_components(&mut self, x: &Fields, out: &mut Fields, comps: &[usize]) {
+        if self.f.young.is_some() || comps.contains(&0) {
+            self.eval(x, out, false);
+        } else {
+            self.clear(out);
+            self.route(x, out, false, true);
+        }
+    }
+}
+
+impl TetheredWork {
+    /// The AVX2 build where the CPU has it, else the baseline one.
+    fn route(&mut self, x: &Fields, out: &mut Fields, energy: bool, phonons_only: bool) -> f64 {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked just above).
-            return unsafe { self.eval_on_support_avx2(x, out, energy) };
+            return unsafe { self.eval_on_support_avx2(x, out, energy, phonons_only) };
         }
-        self.eval_on_support_any(x, out, energy)
+        self.eval_on_support_any(x, out, energy, phonons_only)
     }
 }
 
@@ -852,13 +875,26 @@ impl TetheredWork {
     /// (three alternated pairs); the FFT benchmark did not resolve it.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn eval_on_support_avx2(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
-        self.eval_on_support_any(x, out, energy)
+    unsafe fn eval_on_support_avx2(
+        &mut self,
+        x: &Fields,
+        out: &mut Fields,
+        energy: bool,
+        phonons_only: bool,
+    ) -> f64 {
+        self.eval_on_support_any(x, out, energy, phonons_only)
     }
 
-    /// Inlined into both builds, with every helper it calls.
+    /// Inlined into both builds, with every helper it calls. `phonons_only`
+    /// (full model): stop once the phonons' force is written.
     #[inline(always)]
-    fn eval_on_support_any(&mut self, x: &Fields, out: &mut Fields, energy: bool) -> f64 {
+    fn eval_on_support_any(
+        &mut self,
+        x: &Fields,
+        out: &mut Fields,
+        energy: bool,
+        phonons_only: bool,
+    ) -> f64 {
         if let Some(y) = self.f.young {
             return self.eval_effective(x, out, energy, y);
         }
@@ -932,12 +968,6 @@ impl TetheredWork {
             for d in &b.modes {
                 let (o, m) = (d.at as usize, d.m as usize);
                 let (sxx, syy, sxy) = (sa[o], sb[o], sc[o]);
-                let (ul, ut) = (x.c[1][m], x.c[2][m]);
-                let ux = ul * d.cx - ut * d.cy;
-                let uy = ul * d.cy + ut * d.cx;
-                let exx = i_times(d.qx, ux);
-                let eyy = i_times(d.qy, uy);
-                let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
                 let strs = sxx + syy;
                 // Phonon force -d_i tau_ij, tau = 2 mu S + lambda tr(S) 1.
                 let txx = 2.0 * mu * sxx + lam * strs;
@@ -947,6 +977,15 @@ impl TetheredWork {
                 let fy = -i_times(d.qx, txy) - i_times(d.qy, tyy);
                 out.c[1][m] = fx * d.cx + fy * d.cy;
                 out.c[2][m] = -fx * d.cy + fy * d.cx;
+                if phonons_only {
+                    continue;
+                }
+                let (ul, ut) = (x.c[1][m], x.c[2][m]);
+                let ux = ul * d.cx - ut * d.cy;
+                let uy = ul * d.cy + ut * d.cx;
+                let exx = i_times(d.qx, ux);
+                let eyy = i_times(d.qy, uy);
+                let exy = 0.5 * (i_times(d.qx, uy) + i_times(d.qy, ux));
                 // Full stress of the disc: 2 mu (e + S) + lambda tr(e + S) 1.
                 let tr = exx + eyy + strs;
                 put(sa, d, 2.0 * mu * (exx + sxx) + lam * tr);
@@ -962,11 +1001,17 @@ impl TetheredWork {
                             + 0.5 * lam * strs.norm_sqr());
                 }
             }
+            if phonons_only {
+                continue;
+            }
             for (a, c) in [sa, sb, sc].into_iter().enumerate() {
                 zero_holes(c, b);
                 f.col_inv.process_with_scratch(c, scratch);
                 scatter(&mut mid[2 + a], c, b, n);
             }
+        }
+        if phonons_only {
+            return 0.0;
         }
         // 3. Row pass: the stress in real space, V_j = sigma_ij d_i h two rows
         //    at a time, its row forward transforms (3 inverse, 2 forward in all).
@@ -1315,9 +1360,9 @@ mod tests {
             let mut w = f.work();
             let x = random_fields(&ms, 31, [3.0, 0.5, 0.4]);
             let (mut a, mut b) = (Fields::zeros(3, ms.len()), Fields::zeros(3, ms.len()));
-            let ea = w.eval_on_support_any(&x, &mut a, true);
+            let ea = w.eval_on_support_any(&x, &mut a, true, false);
             // SAFETY: AVX2 is present (checked above).
-            let eb = unsafe { w.eval_on_support_avx2(&x, &mut b, true) };
+            let eb = unsafe { w.eval_on_support_avx2(&x, &mut b, true, false) };
             assert_eq!(ea.to_bits(), eb.to_bits());
             for (p, q) in a.c.iter().flatten().zip(b.c.iter().flatten()) {
                 assert_eq!(
@@ -1327,6 +1372,40 @@ mod tests {
             }
             assert!(a.c[0].iter().any(|z| z.norm() > 0.0));
         }
+    }
+
+    /// The phonons' force alone (5 FFTs) has the bits of the full evaluation's
+    /// u_L, u_T (and is not zero); asking for h as well gives the full one.
+    #[test]
+    fn phonon_force_alone_has_the_full_evaluations_bits() {
+        let ms = ModeSet::new(20, 11.0);
+        let f = TetheredForce::new(0.9, 0.7, &ms);
+        let mut w = f.work();
+        let x = random_fields(&ms, 37, [2.5, 0.6, 0.3]);
+        let nan = Complex64::new(f64::NAN, f64::NAN);
+        let mut full = Fields::zeros(3, ms.len());
+        w.eval(&x, &mut full, false);
+        let mut part = Fields::zeros(3, ms.len());
+        part.c.iter_mut().for_each(|c| c.fill(nan));
+        w.eval_components(&x, &mut part, &[1, 2]);
+        for c in 1..3 {
+            for (p, q) in full.c[c].iter().zip(&part.c[c]) {
+                assert_eq!(
+                    (p.re.to_bits(), p.im.to_bits()),
+                    (q.re.to_bits(), q.im.to_bits())
+                );
+            }
+            assert!(full.c[c].iter().any(|z| z.norm() > 0.0));
+        }
+        let mut all = Fields::zeros(3, ms.len());
+        w.eval_components(&x, &mut all, &[0, 1, 2]);
+        assert!(
+            full.c
+                .iter()
+                .flatten()
+                .zip(all.c.iter().flatten())
+                .all(|(p, q)| p == q)
+        );
     }
 
     /// The lattice one-loop sum tends to the continuum 3 kT Y q^2/(16 pi kappa)
