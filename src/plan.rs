@@ -582,6 +582,16 @@ impl Plan {
                     Scaling::Height { eta: eta(st) },
                     y,
                 );
+                if cs.twin {
+                    if integrator.height_normals().is_none() {
+                        return Err(Error::input(format!(
+                            "{}: observe.correlation.twin = true: the integrator {} does not draw the height's normals step by step (use etd1, etd2 or heun)",
+                            scene.file,
+                            integrator.name()
+                        )));
+                    }
+                    spec.set_twin(&ms, &ch.s, &ch.gamma, dt);
+                }
             }
             observers.push(Box::new(spec));
             // The phonons' own correlations (tethered, observe.correlation.phonons).

@@ -251,6 +251,11 @@ pub struct CorrelationSpec {
     /// `/correlation/phonon_T`), with their rates and, with `statics`, their
     /// dynamic exponent.
     pub phonons: bool,
+    /// Tethered with `statics`: the height's rates from a control variate, a
+    /// linear twin (each mode an exact Ornstein-Uhlenbeck process at its
+    /// first-cumulant rate) driven by the run's own normals
+    /// (`observe::correlation`, "The linear twin").
+    pub twin: bool,
 }
 
 /// Height mean-square displacement of a membrane point.
@@ -472,6 +477,7 @@ const SCHEMA: &[&str] = &[
     "observe.correlation.z_q_min",
     "observe.correlation.z_q_max",
     "observe.correlation.phonons",
+    "observe.correlation.twin",
     "observe.flicker.every",
     "observe.flicker.segment",
     "observe.flicker.fit_omega_min",
@@ -1425,6 +1431,26 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
                 "; it has no phonons",
             ));
         }
+        let twin = r.bool("observe.correlation.twin", false)?;
+        if twin && let Some(v) = r.lookup("observe.correlation.twin") {
+            if statics.is_none() {
+                return Err(r.bad(
+                    "observe.correlation.twin",
+                    v,
+                    "used only with observe.correlation.statics (the twin's rates are the first-cumulant rates of the statics file)",
+                ));
+            }
+            if !matches!(
+                integrator,
+                IntegratorKind::Etd1 | IntegratorKind::Etd2 | IntegratorKind::Heun
+            ) {
+                return Err(r.bad(
+                    "observe.correlation.twin",
+                    v,
+                    "used only with dynamics.integrator = \"etd1\", \"etd2\" or \"heun\" (the twin takes the height's normals of every step)",
+                ));
+            }
+        }
         Some(CorrelationSpec {
             every,
             max_lag,
@@ -1434,6 +1460,7 @@ fn read_scene(r: &Reader, name: &str, overrides: &[String]) -> Result<Scene> {
             z_q_min,
             z_q_max,
             phonons,
+            twin,
         })
     } else {
         None
@@ -2458,6 +2485,9 @@ pub fn resolved_toml(s: &Scene) -> String {
         }
         if let Some(f) = &c.statics {
             out += &format!("statics = {f:?}\n");
+        }
+        if c.twin {
+            out += "twin = true\n";
         }
         if c.phonons {
             out += "phonons = true\n";

@@ -586,6 +586,11 @@ const CASES: &[(&str, &str, &str)] = &[
         "correlation_phonons_not_bool.toml:25:",
     ),
     (
+        "correlation_twin_without_statics.toml",
+        "observe.correlation.twin = true: must be used only with observe.correlation.statics",
+        "correlation_twin_without_statics.toml:25:",
+    ),
+    (
         "correlation_z_q_min_without_statics.toml",
         "observe.correlation.z_q_min = 0.5: must be used only with observe.correlation.statics",
         "correlation_z_q_min_without_statics.toml:25:",

@@ -507,3 +507,44 @@ fn tethered_runs_resume_to_the_same_bits() {
         }
     }
 }
+
+/// The linear twin of the correlation observer (`observe.correlation.twin`,
+/// its field and history) resumes bit for bit, for the full model (the twin
+/// skips the phonons' normals) and with the phonons integrated out; and the
+/// twin is there (its datasets and a nonzero control variate).
+#[test]
+fn tethered_twin_resumes_to_the_same_bits() {
+    let sheet = "[membrane]\nmodel = \"tethered\"\nkappa = 1.0\nlame_mu = 10.0\nlame_lambda = 10.0\nkT = 1.0\n\n[box]\nn = 8\nlength = 8.0\n\n";
+    let d = dir("twin");
+    std::fs::write(
+        d.join("statics.toml"),
+        format!("{sheet}[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"hmc\"\ndt = 0.3\nhmc_steps = 3\n\n[run]\nsteps = 200\nreplicas = 2\nseed = 4\n\n[observe.spectrum]\nevery = 1\nbins = \"distinct\"\n"),
+    )
+    .unwrap();
+    ok(flicker(
+        &d,
+        &["run", "statics.toml", "--quiet", "--out", "statics.h5"],
+    ));
+    let statics = d.join("statics.h5");
+    for phonons in ["explicit", "integrated"] {
+        let text = format!(
+            "{sheet}[dynamics]\nkinetics = \"rouse\"\nfriction = 1.0\nintegrator = \"etd2\"\nphonons = \"{phonons}\"\ndt = 0.01\n\n[run]\nsteps = 400\nreplicas = 3\nseed = 9\n\n[observe.correlation]\nevery = 2\nmax_lag = 10\nstatics = {statics:?}\nz_q_min = 0.5\nz_q_max = 2.0\ntwin = true\n"
+        );
+        let scene = flicker::scene::parse(&text, "scene.toml", "scene", &[]).unwrap();
+        let p = Plan::new(scene).unwrap();
+        let pb = ProgressBar::hidden();
+        let whole = in_pool(2, || ensemble::run(&p, 0..3, &pb)).unwrap();
+        let s = whole
+            .sections
+            .iter()
+            .find(|s| s.group == "correlation")
+            .unwrap();
+        let cv = s.f64("C_cv").expect("the twin's C_cv");
+        assert!(cv.iter().any(|v| *v != 0.0) && s.f64("rate_plain").is_some());
+        let want = bits(&whole.sections);
+        let ckpt = d.join(format!("t-{phonons}.checkpoint"));
+        let (got, sessions) = stopped_sessions(&p, 0..3, 3, 50, &ckpt);
+        assert_eq!(sessions, 4, "{phonons}");
+        assert_eq!(bits(&got.sections), want, "{phonons}");
+    }
+}

@@ -123,6 +123,77 @@ fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// z-scores of `rate` (with `err`) against `reference` over the bins the
+/// exponent fit used.
+fn rates_against(s: &Section, rate: &str, err: &str, reference: &str) -> Vec<f64> {
+    let (lo, hi) = (
+        one(data(s, "dynamic_exponent_q_min")),
+        one(data(s, "dynamic_exponent_q_max")),
+    );
+    let q = data(s, "q");
+    let used: Vec<usize> = (0..q.len()).filter(|&b| q[b] >= lo && q[b] <= hi).collect();
+    let pick = |name: &str| -> Vec<f64> { used.iter().map(|&b| data(s, name)[b]).collect() };
+    zscores(&pick(rate), &pick(err), &pick(reference))
+}
+
+/// The linear twin (`observe.correlation.twin`) in the harmonic limit, Rouse
+/// etd2 as in `dynamics`: the full model (h, u_L, u_T stepped, so the twin
+/// skips the phonons' normals of every step) and the phonons integrated out
+/// (h alone). The twin runs at Lambda kT/S of the statics run, off the true
+/// rate by that run's error; its control variate has the mean of C whatever
+/// its rate. Pass: the rates chi-square consistent with the closed form's fit
+/// (`rate_theory`) over the exponent's bins, the plain fit's rates too, and
+/// the median variance gain (rate_plain_err/rate_err)^2 above 10. Must fail,
+/// and do: the same rates against the statics run's first-cumulant rates
+/// (`rate_prediction`, S off by its errors), which a twin that returned its
+/// own rate would match.
+#[test]
+fn harmonic_twin_rates_are_the_closed_forms_with_smaller_errors() {
+    let dir = std::env::temp_dir().join(format!("flicker-ttwin-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let st = run_statics(&dir, &statics());
+    let st = st.to_str().unwrap();
+    for phonons in ["explicit", "integrated"] {
+        let text = dynamics("kinetics = \"rouse\"\nfriction = 1.0", st).replace(
+            "integrator = \"etd2\"",
+            &format!("integrator = \"etd2\"\nphonons = \"{phonons}\""),
+        ) + "twin = true\n";
+        let secs = run(&text, &[]);
+        let s = section(&secs, "correlation");
+        let label = format!("twin, phonons {phonons}");
+        assert_consistent(
+            &rates_against(s, "rate", "rate_err", "rate_theory"),
+            &format!("{label}: rates against the closed form"),
+        );
+        assert_consistent(
+            &rates_against(s, "rate_plain", "rate_plain_err", "rate_theory"),
+            &format!("{label}: plain rates against the closed form"),
+        );
+        let (lo, hi) = (
+            one(data(s, "dynamic_exponent_q_min")),
+            one(data(s, "dynamic_exponent_q_max")),
+        );
+        let (q, err, plain) = (data(s, "q"), data(s, "rate_err"), data(s, "rate_plain_err"));
+        let mut gain: Vec<f64> = (0..q.len())
+            .filter(|&b| q[b] >= lo && q[b] <= hi)
+            .map(|b| (plain[b] / err[b]).powi(2))
+            .filter(|g| g.is_finite())
+            .collect();
+        gain.sort_by(f64::total_cmp);
+        let median = gain[gain.len() / 2];
+        eprintln!(
+            "{label}: variance gain median {median:.1} over {} bins",
+            gain.len()
+        );
+        assert!(median > 10.0, "{label}: variance gain {median}");
+        assert_inconsistent(
+            &rates_against(s, "rate", "rate_err", "rate_prediction"),
+            &format!("{label}: rates against the statics run's own Lambda kT/S"),
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// Phonon dynamics (`observe.correlation.phonons`): lags of 0.2 up to t = 12,
 /// the phonons' first-cumulant windows (Gamma_1 t <= 2) fit from |q| ~ 0.55 up.
 fn phonon_dynamics(kinetics: &str, statics: &str) -> String {

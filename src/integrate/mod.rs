@@ -229,6 +229,14 @@ pub trait Integrator: Send + Sync {
             t.iter_mut().zip(s).for_each(|(a, b)| *a += b);
         }
     }
+    /// If every dt step draws the height's normals (component 0: 2 per
+    /// complex mode, then 1 per real mode, in packed order) and nothing else
+    /// but `before` normals ahead of them and `after` behind, (before, after):
+    /// a twin trajectory driven by the height's noise takes exactly those
+    /// (`observe::correlation`'s linear twin). None otherwise (the default).
+    fn height_normals(&self) -> Option<(usize, usize)> {
+        None
+    }
     /// `advance`, returning the Monte Carlo moves (accepted, proposed) it made:
     /// the counts belong to the replica, not to the shared integrator.
     fn advance_counted(&self, x: &mut Fields, gap: Gap, noise: &mut Noise) -> (u64, u64) {

@@ -673,6 +673,18 @@ impl Integrator for NonlinearIntegrator {
     fn name(&self) -> &'static str {
         self.scheme.name()
     }
+    /// etd1, etd2 (one draw per step, in `etd1_draw`) and heun (`noise.fill`
+    /// of the step's normals) draw component by component in `coeffs` order,
+    /// the height first. (The slaved draw after the steps is not a step's.)
+    fn height_normals(&self) -> Option<(usize, usize)> {
+        let per = 2 * self.n_complex + (self.modes - self.n_complex);
+        let stepped = matches!(
+            self.scheme,
+            NlScheme::Etd1 | NlScheme::Etd2 | NlScheme::Heun
+        );
+        (stepped && self.coeffs.first().is_some_and(|c| c.comp == 0))
+            .then(|| (0, self.normals() - per))
+    }
     fn advance(&self, x: &mut Fields, gap: Gap, noise: &mut Noise) {
         self.run(x, gap, noise, None);
     }

@@ -675,6 +675,12 @@ impl Noise {
         }
     }
 
+    /// Draw the next `n` normals and drop them (a twin stream stepping past
+    /// normals its trajectory does not use).
+    pub fn skip(&mut self, n: usize) {
+        self.stream(n, 512, |_| {});
+    }
+
     /// Fill a buffer with the next normals (drawn straight into it when long).
     pub fn fill(&mut self, out: &mut [f64]) {
         let take = out.len().min(self.end - self.pos);

@@ -10,11 +10,35 @@ use super::{
 use crate::checkpoint::codec::{Dec, Enc};
 use crate::error::Result;
 use crate::grid::{Binning, ModeSet};
-use crate::integrate::Fields;
+use crate::integrate::{BlockMap, Fields, Gap, Integrator, PerMode, apply_affine};
 use crate::model::Channel;
 use crate::model::frey_nelson::ETA_B_SCSA;
 use crate::observe::first_cumulant::PowerLaw;
 use num_complex::Complex64;
+
+/// The linear twin (`observe.correlation.twin`), a control variate for the
+/// height's C(q,t). Each mode of the twin is an exact Ornstein-Uhlenbeck
+/// process at the mode's first-cumulant rate Gamma_1 = Lambda kT/S (S from the
+/// statics file), with the stationary variance A S, started at the run's h at
+/// the first observation and driven by the run's own height normals, step by
+/// step. For any start and any law of the run, E[w(s+t) w*(s)] =
+/// e^{-Gamma_1 t} E|w(s)|^2 exactly (the noise after s is independent of
+/// w(s)), so the accumulated
+///   C_cv(t) = Re h(s+t) h*(s) - Re w(s+t) w*(s) + e^{-Gamma_1 t} |w(s)|^2
+/// has the mean of C(t) whatever Gamma_1 is; where the sheet moves like its
+/// twin (it does to ~98 % in the anomalous regime: the first cumulant is
+/// close to the whole decay) the fluctuations cancel, and the rates fitted
+/// to C_cv have errors several times smaller (docs/tethered.md, "The linear
+/// twin").
+pub struct Twin {
+    /// One dt step of the twin (component 0 of a one-component field).
+    map: BlockMap,
+    n_complex: usize,
+    modes: usize,
+    /// Per tracked mode, the twin's conditional-mean factor over one lag,
+    /// e^{-Gamma_1 every dt}.
+    decay: Vec<f64>,
+}
 
 pub struct CorrelationSpec {
     /// HDF5 group: "correlation" (the height), "correlation/phonon_L", ...
@@ -47,6 +71,7 @@ pub struct CorrelationSpec {
     tracked: Vec<u32>,
     eigen: Option<Eigen>,
     prediction: Option<Prediction>,
+    twin: Option<Twin>,
 }
 
 /// The first-cumulant prediction of the height's C(q,t) from an independent
@@ -319,7 +344,43 @@ impl CorrelationSpec {
             tracked,
             eigen,
             prediction: None,
+            twin: None,
         })
+    }
+
+    /// Add the linear twin ([`Twin`]) at the first-cumulant rates `gamma` with
+    /// the spectrum `s` (per packed mode, from the statics file); call after
+    /// [`Self::set_prediction`], which fixes the tracked modes. `dt` is the
+    /// integrator's step.
+    pub fn set_twin(&mut self, ms: &ModeSet, s: &[f64], gamma: &[f64], dt: f64) {
+        let (mut d, mut b) = (PerMode::new(1, ms.len()), PerMode::new(1, ms.len()));
+        for m in 0..ms.len() {
+            // q = 0 (S = 0) keeps its start value: d = 1, b = 0.
+            let dm = (-gamma[m] * dt).exp();
+            let split = if ms.is_real(m) {
+                1.0
+            } else {
+                std::f64::consts::FRAC_1_SQRT_2
+            };
+            d.data[m] = dm;
+            b.data[m] = split * (ms.area * s[m] * (1.0 - dm * dm)).max(0.0).sqrt();
+        }
+        let decay = self
+            .tracked
+            .iter()
+            .map(|&m| (-gamma[m as usize] * dt * self.every as f64).exp())
+            .collect();
+        self.twin = Some(Twin {
+            map: BlockMap::new(vec![0], d, b, ms.n_complex),
+            n_complex: ms.n_complex,
+            modes: ms.len(),
+            decay,
+        });
+    }
+
+    /// Rows of a bin's series: one per pair, and the twin's C_cv.
+    fn rows(&self) -> usize {
+        self.pairs.len() + usize::from(self.twin.is_some())
     }
 
     /// Compare with the first-cumulant prediction: `s`, `gamma` per packed mode
@@ -597,15 +658,68 @@ struct CorrelationAcc<'a> {
     pair_slots: Vec<(usize, usize)>,
     seen: usize,
     buf: Vec<f64>,
+    twin: Option<TwinState>,
+}
+
+/// A replica's linear twin: its field, the stream it copies before each
+/// advance, and the ring of its tracked modes (as `ring`).
+struct TwinState {
+    x: Fields,
+    noise: crate::noise::Noise,
+    started: bool,
+    ring: Vec<Vec<Complex64>>,
+    /// Per tracked mode, decay^lag while the lags are summed.
+    pow: Vec<f64>,
 }
 
 impl Accumulator for CorrelationAcc<'_> {
+    /// The twin takes the same dt steps with the height's normals of each.
+    fn before_advance(
+        &mut self,
+        integrator: &dyn Integrator,
+        gap: Gap,
+        noise: &crate::noise::Noise,
+    ) {
+        let (Some(tw), Some(spec)) = (self.twin.as_mut(), self.spec.twin.as_ref()) else {
+            return;
+        };
+        if !tw.started {
+            return;
+        }
+        let (before, after) = integrator
+            .height_normals()
+            .expect("the plan checks that the integrator draws the height's normals per step");
+        let Gap::Steps(k) = gap else {
+            unreachable!("the twin needs a dynamics stepped every dt")
+        };
+        tw.noise.sync_from(noise);
+        for _ in 0..k {
+            if before > 0 {
+                tw.noise.skip(before);
+            }
+            apply_affine(&mut tw.x, spec.n_complex, &spec.map, &mut tw.noise);
+            if after > 0 {
+                tw.noise.skip(after);
+            }
+        }
+    }
+
     fn observe(&mut self, x: &Fields) {
         let spec = self.spec;
         let nl = spec.lags();
         let nt = spec.tracked.len();
         let np = spec.pairs.len();
+        let w = spec.rows();
         let slot = self.seen % nl;
+        if let Some(tw) = self.twin.as_mut() {
+            if !tw.started {
+                tw.x.c[0].copy_from_slice(&x.c[0]);
+                tw.started = true;
+            }
+            for (dst, &m) in tw.ring[slot].iter_mut().zip(&spec.tracked) {
+                *dst = tw.x.c[0][m as usize];
+            }
+        }
         for (k, &c) in spec.comps.iter().enumerate() {
             let field = &x.c[c];
             for (dst, &m) in self.ring[slot][k * nt..(k + 1) * nt]
@@ -628,11 +742,30 @@ impl Accumulator for CorrelationAcc<'_> {
                 let b = &past[sb * nt..(sb + 1) * nt];
                 for ((a, b), &m) in a.iter().zip(b).zip(&spec.tracked) {
                     let bin = spec.bins.bin_of[m as usize] as usize;
-                    self.buf[(bin * np + p) * nl + l] += a.re * b.re + a.im * b.im;
+                    self.buf[(bin * w + p) * nl + l] += a.re * b.re + a.im * b.im;
                 }
             }
         }
-        let width = np * nl;
+        if let (Some(tw), Some(twin)) = (self.twin.as_mut(), spec.twin.as_ref()) {
+            // C_cv: the height's own pair minus the twin's, plus the twin's exact
+            // conditional mean e^{-Gamma_1 t} |w(s)|^2.
+            let sh = spec.slot_of(0);
+            tw.pow.iter_mut().for_each(|p| *p = 1.0);
+            let (hn, wn) = (&now[sh * nt..(sh + 1) * nt], &tw.ring[slot]);
+            for l in 0..nl {
+                let ps = (slot + nl - l) % nl;
+                let (hp, wp) = (&self.ring[ps][sh * nt..(sh + 1) * nt], &tw.ring[ps]);
+                for (j, &m) in spec.tracked.iter().enumerate() {
+                    let bin = spec.bins.bin_of[m as usize] as usize;
+                    let (a, b, c, d) = (hn[j], hp[j], wn[j], wp[j]);
+                    self.buf[(bin * w + np) * nl + l] += (a.re * b.re + a.im * b.im)
+                        - (c.re * d.re + c.im * d.im)
+                        + tw.pow[j] * d.norm_sqr();
+                    tw.pow[j] *= twin.decay[j];
+                }
+            }
+        }
+        let width = w * nl;
         for (bin, (&npk, part)) in spec
             .bins
             .packed
@@ -659,13 +792,27 @@ impl Accumulator for CorrelationAcc<'_> {
         self.series.save(w);
         w.usize(self.seen);
         self.ring.iter().for_each(|s| w.c64s(s));
+        // The twin's stream is copied from the run's before every advance.
+        if let Some(tw) = &self.twin {
+            w.bool(tw.started);
+            tw.x.save(w);
+            tw.ring.iter().for_each(|s| w.c64s(s));
+        }
     }
     fn load(&mut self, r: &mut Dec) -> Result<()> {
         self.series.load(r)?;
         self.seen = r.usize()?;
         self.ring
             .iter_mut()
-            .try_for_each(|s| r.c64s_into(s, "correlation history"))
+            .try_for_each(|s| r.c64s_into(s, "correlation history"))?;
+        if let Some(tw) = self.twin.as_mut() {
+            tw.started = r.bool()?;
+            tw.x.load(r)?;
+            tw.ring
+                .iter_mut()
+                .try_for_each(|s| r.c64s_into(s, "twin history"))?;
+        }
+        Ok(())
     }
 }
 
@@ -691,12 +838,19 @@ impl ObserverSpec for CorrelationSpec {
                 .map(|&(a, b)| (self.slot_of(a), self.slot_of(b)))
                 .collect(),
             seen: 0,
-            buf: vec![0.0; self.bins.len() * self.pairs.len() * self.lags()],
+            buf: vec![0.0; self.bins.len() * self.rows() * self.lags()],
+            twin: self.twin.as_ref().map(|t| TwinState {
+                x: Fields::zeros(1, t.modes),
+                noise: crate::noise::Noise::for_replica(0, 0),
+                started: false,
+                ring: vec![vec![Complex64::new(0.0, 0.0); nt]; self.lags()],
+                pow: vec![1.0; nt],
+            }),
         })
     }
     fn shapes(&self) -> Vec<SeriesShape> {
         vec![SeriesShape::new(
-            self.pairs.len() * self.lags(),
+            self.rows() * self.lags(),
             &self.block_len,
             BLOCK_BUDGET,
         )]
@@ -709,6 +863,11 @@ impl ObserverSpec for CorrelationSpec {
         let mut c_err = vec![Vec::with_capacity(nb * nl); nch];
         let (mut rate, mut rate_err) = (Vec::with_capacity(nb), Vec::with_capacity(nb));
         let (mut eig, mut eig_err) = (Vec::new(), Vec::new());
+        let np = self.pairs.len();
+        // With the twin: C_cv per lag and the plain C's rate, after the rest.
+        let (mut cv, mut cv_err) = (Vec::new(), Vec::new());
+        let (mut plain, mut plain_err) = (Vec::new(), Vec::new());
+        let twin_at = nch * nl + 1 + if self.eigen.is_some() { 2 } else { 0 };
         for (b, part) in series.parts.iter().enumerate() {
             // Everything one bin reports, as one function of the mean row, so the
             // jackknife gives errors of sums, fits and eigen-rates alike.
@@ -719,10 +878,18 @@ impl ObserverSpec for CorrelationSpec {
                         out.push(idx.iter().map(|&p| m[p * nl + l]).sum());
                     }
                 }
-                out.push(if self.window[b] == 0 {
-                    f64::NAN
+                let fit = |row: &[f64]| {
+                    if self.window[b] == 0 {
+                        f64::NAN
+                    } else {
+                        fit_rate(row, self.dt_lag, self.window[b])
+                    }
+                };
+                let cv_row = &m[np * nl..(np * nl + nl).min(m.len())];
+                out.push(if self.twin.is_some() {
+                    fit(cv_row)
                 } else {
-                    fit_rate(&out[..nl], self.dt_lag, self.window[b])
+                    fit(&out[..nl])
                 });
                 if let Some(e) = &self.eigen {
                     let lags = if self.window[b] == 0 {
@@ -731,6 +898,11 @@ impl ObserverSpec for CorrelationSpec {
                         e.lags[b]
                     };
                     out.extend(e.rates(m, nl, lags, self.dt_lag));
+                }
+                if self.twin.is_some() {
+                    let r = fit(&out[..nl]);
+                    out.extend_from_slice(cv_row);
+                    out.push(r);
                 }
                 out
             };
@@ -742,8 +914,14 @@ impl ObserverSpec for CorrelationSpec {
             rate.push(est[nch * nl]);
             rate_err.push(err[nch * nl]);
             if self.eigen.is_some() {
-                eig.extend_from_slice(&est[nch * nl + 1..]);
-                eig_err.extend_from_slice(&err[nch * nl + 1..]);
+                eig.extend_from_slice(&est[nch * nl + 1..nch * nl + 3]);
+                eig_err.extend_from_slice(&err[nch * nl + 1..nch * nl + 3]);
+            }
+            if self.twin.is_some() {
+                cv.extend_from_slice(&est[twin_at..twin_at + nl]);
+                cv_err.extend_from_slice(&err[twin_at..twin_at + nl]);
+                plain.push(est[twin_at + nl]);
+                plain_err.push(err[twin_at + nl]);
             }
         }
         let (bmin, bmax) = series.block_range();
@@ -776,6 +954,48 @@ impl ObserverSpec for CorrelationSpec {
         sec.datasets
             .push(("rate_err".into(), Data::F64(rate_err.clone())));
         sec.datasets.push(("rate_z".into(), Data::F64(z.clone())));
+        let mut twin_line = String::new();
+        if self.twin.is_some() {
+            sec.datasets
+                .push(("C_cv".into(), Data::F64x2(cv.clone(), nb, nl)));
+            sec.datasets
+                .push(("C_cv_err".into(), Data::F64x2(cv_err, nb, nl)));
+            sec.datasets
+                .push(("rate_plain".into(), Data::F64(plain.clone())));
+            sec.datasets
+                .push(("rate_plain_err".into(), Data::F64(plain_err.clone())));
+            sec.string_attrs.push((
+                "twin".into(),
+                "rate and the dynamic exponent come from C_cv = <Re h(s+t) h*(s) - Re w(s+t) w*(s) + exp(-Gamma_1 t) |w(s)|^2>/A, w the linear twin: per mode an exact Ornstein-Uhlenbeck process at the first-cumulant rate Gamma_1 (rate_prediction's per-mode rate) with variance A S of the statics file, started at h at the first observation and driven by the run's own height normals; its mean is C's exactly, for any Gamma_1. rate_plain is the same fit of C itself".into(),
+            ));
+            // How much the twin bought: (plain error / twin error)^2 over the
+            // bins of the exponent fit (else all resolved bins).
+            let bins: Vec<usize> = match &self.prediction {
+                Some(p) => self.z_bins(p).collect(),
+                None => (0..nb).filter(|&b| self.window[b] > 0).collect(),
+            };
+            let mut gain: Vec<f64> = bins
+                .iter()
+                .map(|&b| (plain_err[b] / rate_err[b]).powi(2))
+                .filter(|g| g.is_finite())
+                .collect();
+            gain.sort_by(f64::total_cmp);
+            let dz: Vec<f64> = bins
+                .iter()
+                .map(|&b| (rate[b] - plain[b]) / plain_err[b])
+                .filter(|v| v.is_finite())
+                .collect();
+            let (ndz, chi2dz, _) = z_stats(&dz);
+            if !gain.is_empty() {
+                twin_line = format!(
+                    "  linear twin (control variate): rate variance {:.1}x smaller than the plain fit's (median over {} bins; {:.1} to {:.1}); twin - plain rates in plain errors: chi^2 = {chi2dz:.1} for {ndz} bins\n",
+                    gain[gain.len() / 2],
+                    gain.len(),
+                    gain[0],
+                    gain[gain.len() - 1]
+                );
+            }
+        }
         let exponent = self
             .prediction
             .as_ref()
@@ -832,6 +1052,7 @@ impl ObserverSpec for CorrelationSpec {
             chi2 / nz as f64,
             chi2c / nzc as f64
         );
+        r += &twin_line;
         if let Some(text) = exponent {
             r += &text;
         }
@@ -962,8 +1183,12 @@ impl ObserverSpec for CorrelationSpec {
         sec
     }
     fn memory_bytes(&self) -> usize {
+        let twin = self.twin.as_ref().map_or(0, |t| {
+            self.lags() * self.tracked.len() * 16 + t.modes * 16 + self.tracked.len() * 8
+        });
         self.lags() * self.tracked.len() * self.comps.len() * 16
-            + 2 * self.bins.len() * self.pairs.len() * self.lags() * 8
+            + 2 * self.bins.len() * self.rows() * self.lags() * 8
+            + twin
     }
     fn describe(&self) -> String {
         format!(
@@ -990,8 +1215,15 @@ impl ObserverSpec for CorrelationSpec {
             .map(|p| {
                 let fits = self.z_bins(p).count();
                 format!(
-                    "; rate windows and blocks from the first-cumulant prediction of {}; dynamic exponent over |q| in [{:.4e}, {:.4e}]: {fits} bins whose window fits in the lags",
-                    p.source, p.z_range.0, p.z_range.1
+                    "; rate windows and blocks from the first-cumulant prediction of {}; dynamic exponent over |q| in [{:.4e}, {:.4e}]: {fits} bins whose window fits in the lags{}",
+                    p.source,
+                    p.z_range.0,
+                    p.z_range.1,
+                    if self.twin.is_some() {
+                        "; rates from the linear twin's control variate (an exact OU process per mode at its first-cumulant rate, driven by the run's height normals: C_cv, rate_plain)"
+                    } else {
+                        ""
+                    }
                 )
             })
             .unwrap_or_default()
