@@ -574,6 +574,7 @@ impl Plan {
                 spec.set_prediction(
                     &ms,
                     &ch.s,
+                    &ch.s_rel_err(),
                     &ch.gamma,
                     &ch.gamma,
                     n_obs,
@@ -630,6 +631,7 @@ impl Plan {
                     spec.set_prediction(
                         &ms,
                         &ch.s,
+                        &ch.s_rel_err(),
                         &ch.gamma,
                         &h.gamma,
                         n_obs,

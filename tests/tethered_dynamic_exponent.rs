@@ -74,7 +74,8 @@ fn rates_against_prediction(s: &Section, k: f64) -> Vec<f64> {
     zscores(&pick(rate, 1.0), &pick(err, 1.0), &pick(pred, k))
 }
 
-/// Pass: for each kinetics the fitted z equals the prediction's within 4 errors,
+/// Pass: the prediction's z (from the statics run's S) equals the closed form within 4 of
+/// its propagated errors, the fitted z the prediction's within 4 errors,
 /// and each bin's rate its first-cumulant rate (chi-square of the z-scores over the
 /// fitted bins). Must fail, and do: each run's z against the other kinetics' value
 /// (z = 4 for the Zimm run, 3 for the Rouse run), and the Zimm run's rates against
@@ -92,17 +93,23 @@ fn harmonic_dynamic_exponent_is_three_for_zimm_and_four_for_rouse() {
         let secs = run(&dynamics(kin, st), &[]);
         let s = section(&secs, "correlation");
         let (z, ze, zp) = exponents(s);
+        let zpe = one(data(s, "dynamic_exponent_prediction_err"));
         let (lo, hi) = (
             one(data(s, "dynamic_exponent_q_min")),
             one(data(s, "dynamic_exponent_q_max")),
         );
         eprintln!(
-            "{kin:?}: z = {z:.4} +- {ze:.4}, prediction {zp:.4}, closed form {expect}; chi^2 {:.1}, |q| in [{lo:.3}, {hi:.3}]",
+            "{kin:?}: z = {z:.4} +- {ze:.4}, prediction {zp:.4} +- {zpe:.4}, closed form {expect}; chi^2 {:.1}, |q| in [{lo:.3}, {hi:.3}]",
             one(data(s, "dynamic_exponent_chi2"))
         );
+        // The statics run's errors of S, propagated: its z is the closed form's.
         assert!(
-            (zp - expect).abs() < 0.05,
-            "prediction z = {zp} (statics harmonic within its errors)"
+            ((zp - expect) / zpe).abs() < 4.0,
+            "prediction z = {zp} +- {zpe} against the harmonic {expect}"
+        );
+        assert!(
+            ((zp - expect - 0.1) / zpe).abs() > 4.0,
+            "must fail: prediction z = {zp} +- {zpe} not distinguished from {expect} + 0.1"
         );
         assert!(
             ((z - zp) / ze).abs() < 4.0,

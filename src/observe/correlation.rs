@@ -85,6 +85,9 @@ pub struct Prediction {
     c: Vec<f64>,
     /// The rate fit applied to `c` (Gamma_1 itself for a bin of one |q|).
     rate: Vec<f64>,
+    /// Its relative error from the statics run's S: the bin's modes' relative
+    /// errors averaged (exact for a bin of one |q|, an upper bound otherwise).
+    rate_rel_err: Vec<f64>,
     /// Bins whose whole fit window (down to C/C(0) = e^-2) lies within max_lag:
     /// only those enter the exponent fit, so every bin's rate is the same
     /// fraction of its decay.
@@ -394,6 +397,7 @@ impl CorrelationSpec {
         &mut self,
         ms: &ModeSet,
         s: &[f64],
+        s_rel_err: &[f64],
         gamma: &[f64],
         block_gamma: &[f64],
         n_obs: u64,
@@ -451,10 +455,12 @@ impl CorrelationSpec {
         self.tracked = (0..ms.len() as u32)
             .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0)
             .collect();
+        let rate_rel_err = self.bins.average(|m| s_rel_err[m]);
         self.prediction = Some(Prediction {
             source,
             c,
             rate,
+            rate_rel_err,
             full,
             z_range,
             scaling,
@@ -517,12 +523,14 @@ impl CorrelationSpec {
             .map(|&b| self.bins.modes[b] as f64 * p.rate[b])
             .collect();
         let (zd, ze, chi2, dof) = fixed_weight_line(&pts, &w);
+        // The prediction's exponent with the statics run's errors propagated: the
+        // excess z - zp has both errors (they are independent runs).
         let pred: Vec<(f64, f64, f64)> = used
             .iter()
             .zip(&pts)
-            .map(|(&b, &(x, _, e))| (x, p.rate[b].ln(), e))
+            .map(|(&b, &(x, _, _))| (x, p.rate[b].ln(), p.rate_rel_err[b]))
             .collect();
-        let zp = fixed_weight_line(&pred, &w).0;
+        let (zp, zpe, _, _) = fixed_weight_line(&pred, &w);
         sec.string_attrs.push((
             "dynamic_exponent_weights".into(),
             "modes x Gamma_1 (first-cumulant rate) per bin".into(),
@@ -533,6 +541,8 @@ impl CorrelationSpec {
             .push(("dynamic_exponent_err".into(), scalar(ze)));
         sec.datasets
             .push(("dynamic_exponent_prediction".into(), scalar(zp)));
+        sec.datasets
+            .push(("dynamic_exponent_prediction_err".into(), scalar(zpe)));
         sec.datasets
             .push(("dynamic_exponent_chi2".into(), scalar(chi2)));
         sec.datasets.push((
@@ -551,10 +561,12 @@ impl CorrelationSpec {
             .iter()
             .fold((f64::INFINITY, 0.0f64), |(a, b), &r| (a.min(r), b.max(r)));
         text += &format!(
-            "  dynamic exponent (rate ~ q^z, fit over {} bins with |q| in [{:.4e}, {:.4e}], weights modes x Gamma_1): z = {zd:.4} +- {ze:.4} (chi^2 = {chi2:.1} for {dof} dof); the prediction's rates give z = {zp:.4} with the same weights; measured/predicted rate {rmin:.3} .. {rmax:.3} (Jensen: <= 1)\n",
+            "  dynamic exponent (rate ~ q^z, fit over {} bins with |q| in [{:.4e}, {:.4e}], weights modes x Gamma_1): z = {zd:.4} +- {ze:.4} (chi^2 = {chi2:.1} for {dof} dof); the prediction's rates give z = {zp:.4} +- {zpe:.4} with the same weights (the statics run's errors of S), so z - z_prediction = {:.4} +- {:.4}; measured/predicted rate {rmin:.3} .. {rmax:.3} (Jensen: <= 1)\n",
             used.len(),
             self.bins.q[used[0]],
             self.bins.q[*used.last().unwrap()],
+            zd - zp,
+            ze.hypot(zpe),
         );
         match &p.scaling {
             Scaling::Height { eta } => {

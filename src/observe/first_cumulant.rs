@@ -59,6 +59,24 @@ pub struct Channel {
     lkt: Vec<f64>,
 }
 
+impl Channel {
+    /// The statics run's relative error of S per packed mode (0 at q = 0): the
+    /// relative error of that mode's first-cumulant rate Gamma_1 = Lambda kT/S.
+    pub fn s_rel_err(&self) -> Vec<f64> {
+        self.s
+            .iter()
+            .zip(&self.bin_of)
+            .map(|(&s, &b)| {
+                if s > 0.0 {
+                    self.s_err_bin[b as usize] / s
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    }
+}
+
 impl StaticSpectra {
     /// Read and check `path`: a tethered run of the same membrane and box with
     /// `observe.spectrum.bins = "distinct"`. `key_at` names the scene file and
