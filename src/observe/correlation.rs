@@ -55,8 +55,9 @@ pub struct CorrelationSpec {
     pub area: f64,
     /// Per channel, row-major [bin, lag].
     pub theory: Vec<Vec<f64>>,
-    /// Lags used by the rate fit, per bin, chosen from theory alone.
-    pub window: Vec<usize>,
+    /// End of the rate fit's window per bin, in lags (fractional; 0 for an
+    /// unresolved bin), chosen from theory alone.
+    pub window: Vec<f64>,
     pub rate_theory: Vec<f64>,
     /// Block length per bin, in time origins.
     pub block_len: Vec<u64>,
@@ -113,16 +114,32 @@ pub enum Scaling {
     },
 }
 
-/// The fit window of a correlation row: lags while C(t)/C(0) >= e^-2; 0 (an
-/// unresolved bin) when C falls below e^-3 C(0) within one lag.
-fn fit_window(row: &[f64]) -> usize {
+/// The fit window of a correlation row, in lags (fractional): where C(t)/C(0)
+/// first falls to e^-2, by log-linear interpolation between the lags around it
+/// (exact for one exponential: 2/(rate dt_lag)), or the last lag when it never does;
+/// 0 (an unresolved bin) when C falls below e^-3 C(0) within one lag.
+fn fit_window(row: &[f64]) -> f64 {
     if !(row[1] >= (-3.0f64).exp() * row[0]) {
-        return 0;
+        return 0.0;
     }
-    row.iter()
-        .rposition(|&v| v >= (-2.0f64).exp() * row[0])
-        .unwrap_or(0)
-        .max(1)
+    let floor = (-2.0f64).exp() * row[0];
+    match row.iter().position(|&v| !(v >= floor)) {
+        None => (row.len() - 1) as f64,
+        Some(k) => {
+            let (a, b) = (row[k - 1], row[k]);
+            let frac = if b > 0.0 {
+                ((a / floor).ln() / (a / b).ln()).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            (k - 1) as f64 + frac
+        }
+    }
+}
+
+/// Lags a window spans (`fit_lags`): the last lag it reaches into.
+fn lags_spanned(end: f64) -> u64 {
+    end.ceil() as u64
 }
 
 /// a/b and its error from those of a and b (independent).
@@ -270,7 +287,7 @@ impl CorrelationSpec {
         // Fit window from theory alone: lags while C(t)/C(0) >= e^-2. A bin whose
         // correlation falls below e^-3 within one lag is unresolved (window 0).
         let h = &th[0];
-        let window: Vec<usize> = (0..nb)
+        let window: Vec<f64> = (0..nb)
             .map(|b| {
                 let row = &h[b * nl..(b + 1) * nl];
                 fit_window(row)
@@ -279,7 +296,7 @@ impl CorrelationSpec {
         let closed_form = bins.average(mode_rate);
         let rate_theory = (0..nb)
             .map(|b| {
-                if window[b] == 0 {
+                if window[b] == 0.0 {
                     closed_form[b]
                 } else {
                     fit_rate(&h[b * nl..(b + 1) * nl], dt_lag, window[b])
@@ -322,7 +339,7 @@ impl CorrelationSpec {
             e
         });
         let tracked = (0..ms.len() as u32)
-            .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0)
+            .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0.0)
             .collect();
         let mut comps: Vec<usize> = pairs.iter().flat_map(|&(a, b)| [a, b]).collect();
         comps.sort_unstable();
@@ -422,21 +439,25 @@ impl CorrelationSpec {
                 if row(b)[0] > 0.0 {
                     fit_window(row(b))
                 } else {
-                    0
+                    0.0
                 }
             })
             .collect();
         let full = (0..nb)
-            .map(|b| self.window[b] > 0 && row(b)[nl - 1] < (-2.0f64).exp() * row(b)[0])
+            .map(|b| self.window[b] > 0.0 && row(b)[nl - 1] < (-2.0f64).exp() * row(b)[0])
             .collect();
         let rate = (0..nb)
-            .map(|b| match self.window[b] {
-                0 => f64::NAN,
-                w => fit_rate(row(b), self.dt_lag, w),
+            .map(|b| {
+                let w = self.window[b];
+                if w > 0.0 {
+                    fit_rate(row(b), self.dt_lag, w)
+                } else {
+                    f64::NAN
+                }
             })
             .collect();
         for b in 0..nb {
-            if self.window[b] > 0 {
+            if self.window[b] > 0.0 {
                 let h = &self.theory[0][b * nl..(b + 1) * nl];
                 self.rate_theory[b] = fit_rate(h, self.dt_lag, self.window[b]);
             }
@@ -453,7 +474,7 @@ impl CorrelationSpec {
         let window = &self.window;
         let bins = &self.bins;
         self.tracked = (0..ms.len() as u32)
-            .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0)
+            .filter(|&m| window[bins.bin_of[m as usize] as usize] > 0.0)
             .collect();
         let rate_rel_err = self.bins.average(|m| s_rel_err[m]);
         self.prediction = Some(Prediction {
@@ -785,7 +806,7 @@ impl Accumulator for CorrelationAcc<'_> {
             .zip(&mut self.series.parts)
             .enumerate()
         {
-            let norm = if spec.window[bin] > 0 {
+            let norm = if spec.window[bin] > 0.0 {
                 1.0 / (npk as f64 * spec.area)
             } else {
                 f64::NAN
@@ -891,7 +912,7 @@ impl ObserverSpec for CorrelationSpec {
                     }
                 }
                 let fit = |row: &[f64]| {
-                    if self.window[b] == 0 {
+                    if self.window[b] == 0.0 {
                         f64::NAN
                     } else {
                         fit_rate(row, self.dt_lag, self.window[b])
@@ -904,7 +925,7 @@ impl ObserverSpec for CorrelationSpec {
                     fit(&out[..nl])
                 });
                 if let Some(e) = &self.eigen {
-                    let lags = if self.window[b] == 0 {
+                    let lags = if self.window[b] == 0.0 {
                         [0, 0]
                     } else {
                         e.lags[b]
@@ -984,7 +1005,7 @@ impl ObserverSpec for CorrelationSpec {
             // bins of the exponent fit (else all resolved bins).
             let bins: Vec<usize> = match &self.prediction {
                 Some(p) => self.z_bins(p).collect(),
-                None => (0..nb).filter(|&b| self.window[b] > 0).collect(),
+                None => (0..nb).filter(|&b| self.window[b] > 0.0).collect(),
             };
             let mut gain: Vec<f64> = bins
                 .iter()
@@ -1045,9 +1066,9 @@ impl ObserverSpec for CorrelationSpec {
             series.n_samples(),
             c = self.component_name
         );
-        let resolved: Vec<usize> = (0..nb).filter(|&b| self.window[b] > 0).collect();
+        let resolved: Vec<usize> = (0..nb).filter(|&b| self.window[b] > 0.0).collect();
         r += &format!(
-            "{:>12} {:>12} {:>11} {:>12} {:>7} {:>5}\n",
+            "{:>12} {:>12} {:>11} {:>12} {:>7} {:>7}\n",
             "q", "rate", "rate_err", "rate_theory", "z", "lags"
         );
         for i in rows_to_show(resolved.len(), 24)
@@ -1055,7 +1076,7 @@ impl ObserverSpec for CorrelationSpec {
             .map(|k| resolved[k])
         {
             r += &format!(
-                "{:>12.5e} {:>12.5e} {:>11.3e} {:>12.5e} {:>7.2} {:>5}\n",
+                "{:>12.5e} {:>12.5e} {:>11.3e} {:>12.5e} {:>7.2} {:>7.2}\n",
                 self.bins.q[i], rate[i], rate_err[i], self.rate_theory[i], z[i], self.window[i]
             );
         }
@@ -1113,7 +1134,7 @@ impl ObserverSpec for CorrelationSpec {
             sec.z.push(("rates".into(), zr));
         }
         if resolved.len() < nb {
-            let first = (0..nb).find(|&b| self.window[b] == 0).unwrap();
+            let first = (0..nb).find(|&b| self.window[b] == 0.0).unwrap();
             r += &format!(
                 "  {} of {nb} bins (from q = {:.4e} up) decay within one lag ({:.4e}) and are unresolved: observe more often for them\n",
                 nb - resolved.len(),
@@ -1163,7 +1184,11 @@ impl ObserverSpec for CorrelationSpec {
             .push(("rate_theory".into(), Data::F64(self.rate_theory.clone())));
         sec.datasets.push((
             "fit_lags".into(),
-            Data::U64(self.window.iter().map(|&w| w as u64).collect()),
+            Data::U64(self.window.iter().map(|&w| lags_spanned(w)).collect()),
+        ));
+        sec.datasets.push((
+            "fit_window".into(),
+            Data::F64(self.window.iter().map(|&w| w * self.dt_lag).collect()),
         ));
         if let Some(e) = &self.eigen {
             let nb = self.bins.len();
@@ -1190,7 +1215,7 @@ impl ObserverSpec for CorrelationSpec {
             .push(("component".into(), self.component_name.clone()));
         sec.string_attrs.push((
             "rate_fit".into(),
-            "least-squares slope of ln C over lags 0..fit_lags, the lags where theory C(t)/C(0) >= exp(-2); rate_theory is the same fit of C_theory; fit_lags = 0 (rate and C NaN, not measured; rate_theory the bin-averaged closed-form rate) where theory falls below exp(-3) within one lag: unresolved, observe more often".into(),
+            "least-squares slope of ln C(t) over t in [0, fit_window], taken continuously on the piecewise-quadratic interpolant of the lags (so the window is the same fraction of the decay at any lag spacing); fit_window is where theory C(t)/C(0) falls to exp(-2) (log-linear between lags), fit_lags the last lag it reaches into; rate_theory is the same fit of C_theory; fit_lags = 0 (rate and C NaN, not measured; rate_theory the bin-averaged closed-form rate) where theory falls below exp(-3) within one lag: unresolved, observe more often".into(),
         ));
         sec
     }
@@ -1217,7 +1242,7 @@ impl ObserverSpec for CorrelationSpec {
             self.dt_lag,
             self.bins_doc,
             self.bins.len(),
-            self.window.iter().filter(|&&w| w > 0).count(),
+            self.window.iter().filter(|&&w| w > 0.0).count(),
             self.tracked.len(),
             self.block_len.iter().min().unwrap_or(&0),
             self.block_len.iter().max().unwrap_or(&0)

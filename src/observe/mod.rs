@@ -228,31 +228,61 @@ pub fn fixed_weight_line(pts: &[(f64, f64, f64)], w: &[f64]) -> (f64, f64, f64, 
 /// Numbers all of one observer's stored blocks may hold (about 128 MiB).
 pub const BLOCK_BUDGET: usize = 16 << 20;
 
-/// Fit ln c(l) = a - rate * l * dt_lag over l = 0..=window by least squares,
-/// stopping at the first non-positive value. NaN if fewer than two points remain.
-/// The logarithms are of c(l)/c(0), through ln_1p: a mode that barely decays over
-/// the window (rate * lag ~ 1e-14) keeps its rate instead of drowning in the
-/// rounding of ln c(0).
-pub fn fit_rate(c: &[f64], dt_lag: f64, window: usize) -> f64 {
-    let mut xs = Vec::new();
-    let mut ys = Vec::new();
+/// The decay rate of a correlation c(l) (l = 0, 1, ... in steps of dt_lag) over the
+/// window t in [0, end * dt_lag], `end` a fractional number of lags: minus the
+/// least-squares slope of ln c(t)/c(0) over that interval, taken continuously in t
+/// on the piecewise-quadratic interpolant of the lags (each segment [l, l+1] from
+/// lags l, l+1, l+2, or the last three available). The continuous window is what
+/// keeps a bin's rate a function of the decay alone: a slope over the lags
+/// 0..floor(end) would shrink the window by up to one lag, which for a non-
+/// exponential decay (a convex ln c) raises the rate as the lag spacing grows
+/// relative to 1/rate (docs/tethered-measurements.md, "The fit window"). The
+/// interpolant is exact for an exponential and for a quadratic ln c.
+/// Lags from the first non-positive value on are dropped (the window ends at the
+/// last positive lag); NaN if fewer than two remain. The logarithms are of
+/// c(l)/c(0), through ln_1p: a mode that barely decays over the window
+/// (rate * lag ~ 1e-14) keeps its rate instead of drowning in the rounding of ln c(0).
+pub fn fit_rate(c: &[f64], dt_lag: f64, end: f64) -> f64 {
     let c0 = c.first().copied().unwrap_or(f64::NAN);
-    for (l, &v) in c.iter().enumerate().take(window + 1) {
+    // Lags up to the one after the window's last segment (for its quadratic).
+    let need = (end.ceil() as usize + 1).min(c.len().saturating_sub(1));
+    let mut ys = Vec::with_capacity(need + 1);
+    for &v in c.iter().take(need + 1) {
         if !(v > 0.0) {
             break;
         }
-        xs.push(l as f64 * dt_lag);
         ys.push((v / c0 - 1.0).ln_1p());
     }
-    let n = xs.len() as f64;
-    if xs.len() < 2 {
+    if ys.len() < 2 || !(end > 0.0) {
         return f64::NAN;
     }
-    let mx = xs.iter().sum::<f64>() / n;
-    let my = ys.iter().sum::<f64>() / n;
-    let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
-    let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
-    -sxy / sxx
+    let end = end.min((ys.len() - 1) as f64);
+    // Gauss–Legendre, 3 points: exact for the cubic x * quadratic.
+    const GX: [f64; 3] = [-0.774_596_669_241_483_4, 0.0, 0.774_596_669_241_483_4];
+    const GW: [f64; 3] = [5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0];
+    let (mut iy, mut ixy) = (0.0, 0.0);
+    let mut l = 0usize;
+    while (l as f64) < end {
+        let (a, b) = (l as f64, (l as f64 + 1.0).min(end));
+        let k = l.min(ys.len().saturating_sub(3));
+        let value = |x: f64| -> f64 {
+            if ys.len() < 3 {
+                return ys[0] + x * (ys[1] - ys[0]);
+            }
+            let s = x - k as f64;
+            ys[k] * (s - 1.0) * (s - 2.0) / 2.0 - ys[k + 1] * s * (s - 2.0)
+                + ys[k + 2] * s * (s - 1.0) / 2.0
+        };
+        for (gx, gw) in GX.iter().zip(&GW) {
+            let x = 0.5 * (a + b) + 0.5 * (b - a) * gx;
+            let v = value(x);
+            iy += 0.5 * (b - a) * gw * v;
+            ixy += 0.5 * (b - a) * gw * v * x;
+        }
+        l += 1;
+    }
+    // slope = (int x y - (end/2) int y) / int (x - end/2)^2, the last end^3/12.
+    -(ixy - 0.5 * end * iy) / (end.powi(3) / 12.0) / dt_lag
 }
 
 #[cfg(test)]
@@ -315,9 +345,70 @@ mod tests {
         let c: Vec<f64> = (0..21)
             .map(|l| s * (-rate * l as f64 * lag).exp())
             .collect();
-        let fitted = fit_rate(&c, lag, 20);
+        let fitted = fit_rate(&c, lag, 20.0);
         assert!((fitted / rate - 1.0).abs() < 5e-2, "{fitted:e}");
         let plain = [2.0f64, 2.0 * (-0.5f64).exp(), 2.0 * (-1.0f64).exp()];
-        assert!((fit_rate(&plain, 1.0, 2) - 0.5).abs() < 1e-14);
+        assert!((fit_rate(&plain, 1.0, 2.0) - 0.5).abs() < 1e-14);
+        // A window ending inside a segment, and one within the first lag.
+        assert!((fit_rate(&plain, 1.0, 1.37) - 0.5).abs() < 1e-14);
+        assert!((fit_rate(&plain, 1.0, 0.6) - 0.5).abs() < 1e-14);
+    }
+
+    /// The rate over a continuous window does not depend on the lag spacing: a decay
+    /// of two exponentials (ln c convex, as an anomalous mode's; mean rate 1.22), its
+    /// window t <= 2 sampled at spacings from 0.02 to 0.9, against the continuous
+    /// least-squares slope of ln c by dense Simpson quadrature (computed here
+    /// independently). The interpolant's error is third order in the spacing (about
+    /// 0.004 dt^3 here); the bound is 0.01 dt^3. The plain slope over the lags inside
+    /// the window, the former estimator, is off by 0.8 to 8 % at dt >= 0.13 and fails
+    /// the same bound at every one of them: the test can fail.
+    #[test]
+    fn fit_rate_does_not_depend_on_the_lag_spacing() {
+        let c = |t: f64| 0.6 * (-0.7 * t).exp() + 0.4 * (-2.0 * t).exp();
+        let tw = 2.0;
+        let n = 20_000;
+        let h = tw / n as f64;
+        let (mut iy, mut ixy) = (0.0, 0.0);
+        for i in 0..=n {
+            let t = i as f64 * h;
+            let w = if i == 0 || i == n {
+                1.0
+            } else if i % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
+            let y = (c(t) / c(0.0)).ln();
+            iy += w * h / 3.0 * y;
+            ixy += w * h / 3.0 * t * y;
+        }
+        let exact = -(ixy - 0.5 * tw * iy) / (tw.powi(3) / 12.0);
+        for dt in [0.02, 0.13, 0.37, 0.55, 0.7, 0.9] {
+            let bound = 0.01 * dt * dt * dt + 1e-7;
+            let row: Vec<f64> = (0..(tw / dt) as usize + 3)
+                .map(|l| c(l as f64 * dt))
+                .collect();
+            let fitted = fit_rate(&row, dt, tw / dt);
+            assert!(
+                (fitted / exact - 1.0).abs() < bound,
+                "dt {dt}: {fitted} against {exact}"
+            );
+            let last = (tw / dt).floor() as usize;
+            let xs: Vec<f64> = (0..=last).map(|l| l as f64 * dt).collect();
+            let ys: Vec<f64> = xs.iter().map(|&t| (c(t) / c(0.0)).ln()).collect();
+            let (mx, my) = (
+                xs.iter().sum::<f64>() / xs.len() as f64,
+                ys.iter().sum::<f64>() / ys.len() as f64,
+            );
+            let sxy: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+            let sxx: f64 = xs.iter().map(|x| (x - mx).powi(2)).sum();
+            let plain = -sxy / sxx;
+            if dt > 0.1 {
+                assert!(
+                    (plain / exact - 1.0).abs() > bound,
+                    "dt {dt}: the plain slope {plain} meets the bound"
+                );
+            }
+        }
     }
 }
