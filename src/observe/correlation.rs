@@ -1266,3 +1266,30 @@ impl ObserverSpec for CorrelationSpec {
             .unwrap_or_default()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::{fit_window, lags_spanned};
+
+    /// The window of one exponential ends at exactly 2/(rate dt): between lags, at a lag,
+    /// and within the first lag; a row that never falls to e^-2 gives its last lag, one
+    /// that falls below e^-3 within one lag is unresolved (0). An off-by-one in the
+    /// crossing (the lag after it, or the one before) fails the first assertion.
+    #[test]
+    fn fit_window_ends_where_theory_falls_to_e_minus_2() {
+        for (rate, dt) in [(0.37, 0.5), (0.5, 1.0), (2.2, 0.5), (0.01, 1.0)] {
+            let row: Vec<f64> = (0..40)
+                .map(|l| 3.0 * (-rate * dt * l as f64).exp())
+                .collect();
+            let end = fit_window(&row);
+            let exact = (2.0 / (rate * dt)).min(39.0);
+            assert!(
+                (end - exact).abs() < 1e-12 * exact,
+                "{rate} {dt}: {end} vs {exact}"
+            );
+            assert_eq!(lags_spanned(end), exact.ceil() as u64);
+        }
+        let fast: Vec<f64> = (0..10).map(|l| (-3.5 * l as f64).exp()).collect();
+        assert_eq!(fit_window(&fast), 0.0);
+    }
+}
