@@ -370,7 +370,7 @@ fn anomalous_dynamic_exponent_gives_frey_nelson_alpha() {
 /// "Dynamic exponent"): the same 32^2 sheet, dt = 0.005, lags of 0.5 up to t = 180 (the
 /// q_min bin's window does not fit; 11 bins from |q| = 0.28 do). With explicit phonons
 /// (friction_inplane = friction) z is 0.06-0.08 below 4 - eta_b in every box; with the phonons
-/// relaxing instantly it is Frey–Nelson's in this box (at 64^2 it is 0.05 above: README). Pass: alpha = (2 - eta_b)/z within 4 errors of
+/// relaxing instantly it is Frey–Nelson's in this box (at 64^2 it is 0.03 above: README). Pass: alpha = (2 - eta_b)/z within 4 errors of
 /// (2 - eta_b)/(4 - eta_b) at the run's own eta_b, z within 4 errors of the first cumulant's.
 /// Must fail, and does: z against the harmonic Rouse 4, alpha against the harmonic 1/2.
 /// Ignored (about 650 s CPU with the statics).
