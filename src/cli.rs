@@ -79,6 +79,10 @@ pub enum Command {
         force: bool,
         #[arg(long)]
         quiet: bool,
+        /// Merge parts that cover only a contiguous range of the replicas into the
+        /// slice of that range (results of those replicas, blocks kept for a later merge).
+        #[arg(long)]
+        partial: bool,
     },
     /// Validate the scene and print the plan.
     Check {
@@ -168,7 +172,8 @@ pub fn execute(cli: Cli) -> Result<()> {
             out,
             force,
             quiet,
-        } => crate::merge::command(&parts, &out, force, quiet),
+            partial,
+        } => crate::merge::command(&parts, &out, force, quiet, partial),
         Command::Check { scene } => with_pool(scene.threads, || {
             if crate::scene::cylinder::is_cylinder(&scene.scene, &scene.set)? {
                 return crate::cylinder::check(&scene.scene, &scene.set);

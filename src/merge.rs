@@ -184,8 +184,17 @@ fn open_part(path: &Path) -> Result<Part> {
     })
 }
 
-/// `flicker merge PART... --out FILE`.
-pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Result<()> {
+/// `flicker merge PART... --out FILE [--partial]`. With `partial` the parts may
+/// cover any contiguous range A..B of the replicas: the output is then the slice
+/// `run --replicas A..B` would have written (its results and its blocks, so it can
+/// be merged further), bit for bit; without, they must cover the whole ensemble.
+pub fn command(
+    parts: &[PathBuf],
+    out: &Path,
+    force: bool,
+    quiet: bool,
+    partial: bool,
+) -> Result<()> {
     if parts.is_empty() {
         return Err(Error::input("flicker merge: give at least one part file"));
     }
@@ -229,7 +238,8 @@ pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Resul
     let plan = Plan::new(scene)?;
     let n = plan.scene.run.replicas;
     ps.sort_by_key(|p| p.range.start);
-    let mut next = 0;
+    let first_replica = if partial { ps[0].range.start } else { 0 };
+    let mut next = first_replica;
     for (i, p) in ps.iter().enumerate() {
         if p.range.start < next {
             return Err(Error::input(format!(
@@ -244,18 +254,28 @@ pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Resul
         }
         if p.range.start > next {
             return Err(Error::input(format!(
-                "replicas {next}..{} of the {n} are in no part (next part: {} with {}..{})",
-                p.range.start, p.file, p.range.start, p.range.end
+                "replicas {next}..{} of the {n} are in no part (next part: {} with {}..{}){}",
+                p.range.start,
+                p.file,
+                p.range.start,
+                p.range.end,
+                if partial {
+                    ": --partial needs parts that cover one contiguous range"
+                } else {
+                    ""
+                }
             )));
         }
         next = p.range.end;
     }
-    if next != n {
+    if next != n && !partial {
         return Err(Error::input(format!(
-            "replicas {next}..{n} of the {n} are in no part (the last part, {}, ends at {next})",
+            "replicas {next}..{n} of the {n} are in no part (the last part, {}, ends at {next}; --partial merges what the parts cover into one slice)",
             ps.last().unwrap().file
         )));
     }
+    let covered = first_replica..next;
+    let whole = covered == (0..n);
     crate::io::prepare_output(out, force)?;
     let mut pools = Vec::new();
     for k in 0..plan.observers.len() {
@@ -265,8 +285,8 @@ pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Resul
         }
         pools.push(pool);
     }
-    let (_, sections) = crate::ensemble::reduce(&plan, &pools);
-    let mut meta = crate::cli::meta(&plan, 0..n);
+    let (_, mut sections) = crate::ensemble::reduce(&plan, &pools);
+    let mut meta = crate::cli::meta(&plan, covered.clone());
     // The scene as the slices recorded it (with its original file name and --set
     // overrides), not as re-read here.
     for (k, v) in meta.strings.iter_mut() {
@@ -278,15 +298,27 @@ pub fn command(parts: &[PathBuf], out: &Path, force: bool, quiet: bool) -> Resul
     }
     meta.numbers
         .push(("wall_seconds".into(), ps.iter().map(|p| p.wall).sum()));
+    let results = sections.len();
+    if !whole {
+        // A partial merge is a slice: it keeps its blocks for a later merge.
+        sections.extend(state_sections(&plan, &pools));
+    }
     h5::write(out, &meta, &sections, force)?;
-    crate::cli::write_figure(&plan, &sections, out)?;
+    crate::cli::write_figure(&plan, &sections[..results], out)?;
     if quiet {
         println!("{}", out.display());
     } else {
         println!(
-            "merged {} parts ({} replicas) into {}",
+            "merged {} parts ({}) into {}",
             ps.len(),
-            n,
+            if whole {
+                format!("{n} replicas")
+            } else {
+                format!(
+                    "replicas {}..{} of {n}: a slice, to merge with the rest later",
+                    covered.start, covered.end
+                )
+            },
             out.display()
         );
     }

@@ -156,6 +156,70 @@ fn slices_merge_to_the_whole_run(tag: &str, text: &str, must_have: &str) {
     let _ = std::fs::remove_dir_all(&d);
 }
 
+/// `merge --partial`: slices covering replicas 0..5 of 12 merge into the file that
+/// `run --replicas 0..5` writes, bit for bit (blocks included), and that file merges
+/// with the slice 5..12 into the whole run's file. Parts with a gap are refused
+/// naming it, with or without --partial; without it, a partial cover is refused
+/// naming --partial.
+#[test]
+fn partial_merge_is_the_slice_of_the_replicas_covered() {
+    let d = dir("partial");
+    let scene = d.join("s.toml");
+    std::fs::write(&scene, SCENE.replace("steps = 6000", "steps = 2000")).unwrap();
+    let s = scene.to_str().unwrap();
+    let path = |n: &str| d.join(n).to_str().unwrap().to_string();
+    ok(flicker(&["run", s, "--quiet", "--out", &path("all.h5")]));
+    for (r, name) in [
+        ("0..2", "a.h5"),
+        ("2..5", "b.h5"),
+        ("0..5", "direct.h5"),
+        ("5..12", "c.h5"),
+        ("7..12", "late.h5"),
+    ] {
+        ok(flicker(&[
+            "run",
+            s,
+            "--quiet",
+            "--replicas",
+            r,
+            "--out",
+            &path(name),
+        ]));
+    }
+    let merge = |parts: &[&str], out: &str, partial: bool| {
+        let mut args = vec!["merge".to_string()];
+        args.extend(parts.iter().map(|p| path(p)));
+        args.extend(["--out".into(), path(out), "--quiet".into()]);
+        if partial {
+            args.push("--partial".into());
+        }
+        flicker(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    ok(merge(&["b.h5", "a.h5"], "ab.h5", true));
+    let (x, y) = (
+        fingerprint(&d.join("direct.h5")),
+        fingerprint(&d.join("ab.h5")),
+    );
+    assert!(x.iter().any(|(n, _)| n.starts_with("partial_")));
+    assert!(x.len() > 40, "only {} entries compared", x.len());
+    assert_eq!(x, y, "merge --partial differs from run --replicas 0..5");
+    ok(merge(&["ab.h5", "c.h5"], "whole.h5", false));
+    assert_eq!(
+        fingerprint(&d.join("all.h5")),
+        fingerprint(&d.join("whole.h5")),
+        "the partial merge and the rest differ from the whole run"
+    );
+    refused(
+        &merge(&["a.h5", "b.h5"], "m.h5", false),
+        &["replicas 5..12", "--partial"],
+    );
+    refused(
+        &merge(&["ab.h5", "late.h5"], "m.h5", true),
+        &["replicas 5..7", "in no part", "contiguous"],
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
+
 fn refused(o: &Output, needles: &[&str]) {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
