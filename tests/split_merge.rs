@@ -60,6 +60,22 @@ fn ok(o: Output) {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
+/// `run SCENE --replicas RANGE --out DIR/NAME` for each (RANGE, NAME).
+fn run_slices(scene: &str, d: &Path, slices: &[(&str, &str)]) {
+    for (r, name) in slices {
+        let out = d.join(name);
+        ok(flicker(&[
+            "run",
+            scene,
+            "--quiet",
+            "--replicas",
+            r,
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+    }
+}
+
 fn fingerprint(p: &Path) -> Vec<(String, String)> {
     Reader::open(p)
         .unwrap()
@@ -115,17 +131,11 @@ fn slices_merge_to_the_whole_run(tag: &str, text: &str, must_have: &str) {
     let s = scene.to_str().unwrap();
     let path = |n: &str| d.join(n).to_str().unwrap().to_string();
     ok(flicker(&["run", s, "--quiet", "--out", &path("all.h5")]));
-    for (r, name) in [("0..2", "a.h5"), ("2..3", "b.h5"), ("3..12", "c.h5")] {
-        ok(flicker(&[
-            "run",
-            s,
-            "--quiet",
-            "--replicas",
-            r,
-            "--out",
-            &path(name),
-        ]));
-    }
+    run_slices(
+        s,
+        &d,
+        &[("0..2", "a.h5"), ("2..3", "b.h5"), ("3..12", "c.h5")],
+    );
     ok(flicker(&[
         "merge",
         &path("c.h5"),
@@ -169,23 +179,17 @@ fn partial_merge_is_the_slice_of_the_replicas_covered() {
     let s = scene.to_str().unwrap();
     let path = |n: &str| d.join(n).to_str().unwrap().to_string();
     ok(flicker(&["run", s, "--quiet", "--out", &path("all.h5")]));
-    for (r, name) in [
-        ("0..2", "a.h5"),
-        ("2..5", "b.h5"),
-        ("0..5", "direct.h5"),
-        ("5..12", "c.h5"),
-        ("7..12", "late.h5"),
-    ] {
-        ok(flicker(&[
-            "run",
-            s,
-            "--quiet",
-            "--replicas",
-            r,
-            "--out",
-            &path(name),
-        ]));
-    }
+    run_slices(
+        s,
+        &d,
+        &[
+            ("0..2", "a.h5"),
+            ("2..5", "b.h5"),
+            ("0..5", "direct.h5"),
+            ("5..12", "c.h5"),
+            ("7..12", "late.h5"),
+        ],
+    );
     let merge = |parts: &[&str], out: &str, partial: bool| {
         let mut args = vec!["merge".to_string()];
         args.extend(parts.iter().map(|p| path(p)));
